@@ -1,4 +1,4 @@
-"""The fuzzy mission end to end (issue 6): MISSION=fuzzy ROOM=obstacles, the whole robot in process.
+"""The fuzzy mission end to end (issue 6): MISSION=fuzzy ROOM=obstacles-tight, the whole robot in process.
 
 A reduced version of `python -m wire.fuzzy_compare`, CLA to the room's target, which lies behind
 the cardboard box as seen from the start. What the emulated robot achieves today: with 5.3.5's
@@ -49,7 +49,7 @@ def runs(tmp_path_factory):
 
 
 def test_room_target_is_behind_an_obstacle():
-    assert _behind_an_obstacle(load_room("obstacles"))
+    assert _behind_an_obstacle(load_room("obstacles-tight"))
 
 
 def test_cla_with_the_printed_table_never_collides(runs):

@@ -8,7 +8,7 @@ import pytest
 from world.room import RoomError, load_room, shipped_rooms
 from world.world import World
 
-SHIPPED = ["corridor-door", "empty", "light", "obstacles", "thesis-fig50", "thesis-fig81"]
+SHIPPED = ["corridor-door", "empty", "light", "obstacles", "obstacles-tight", "thesis-fig50", "thesis-fig81"]
 GOOD = """name = "t"
 units = "m"
 [robot]

@@ -176,14 +176,14 @@ def test_thesis_room_start_readings_are_sane():
 
 
 def test_post_seen_through_two_mirrors_is_the_only_echo_of_an_oblique_smooth_box():
-    """Wander seed 1, 18 s in the obstacles room: the front-right transducer faces the
+    """Wander seed 1, 18 s in the obstacles-tight room: the front-right transducer faces the
     smooth box of books at 48 deg incidence with the room corner behind it, so the box mirrors the
     beam onto the bottom wall and that onto the bin. Without that order-3 path (box -> wall -> bin
     and back, 2.87 m, 17 dB over M(r)) the transducer heard nothing on ~2 % of pings (the box
     edge and the floor are both just under M(r)), and the board's echo wait, which has no timeout
     (App. 3), stalled for good."""
     pose = (1.85485584308992, 1.6099015996760808, -48.50548724463991)
-    w = World(load_room("obstacles"), seed=1, start=pose)
+    w = World(load_room("obstacles-tight"), seed=1, start=pose)
     ac = w.acoustics
     _, x, y, facing = w.sensor_poses()[0]
     pt = np.array([[x, y]])

@@ -1,6 +1,6 @@
 """CLA against COA (thesis 5.3.4) on the fuzzy mission, seed by seed (issue 6 acceptance).
 
-`python -m wire.fuzzy_compare` runs MISSION=fuzzy in ROOM=obstacles for seeds 1..10 with
+`python -m wire.fuzzy_compare` runs MISSION=fuzzy in ROOM=obstacles-tight for seeds 1..10 with
 each defuzzifier through `wire.inproc.run_inprocess`, prints one table and writes the rows and
 the per-method totals as JSON (default /tmp/fuzzy_compare/compare.json; each run's own files
 go in <out>/<method>_<rules>_<seed>/).
@@ -42,7 +42,7 @@ def path_metrics(trajectory):
     return length, turning
 
 
-def run_row(method, seed, rules="as-printed", room="obstacles", target=None, until_s=None,
+def run_row(method, seed, rules="as-printed", room="obstacles-tight", target=None, until_s=None,
             out_root=None, tolerance=TOLERANCE_M, options=None):
     """One mission run -> one table row (a dict with COLUMNS)."""
     from wire.inproc import run_inprocess
@@ -93,7 +93,7 @@ def table(rows):
     return "\n".join(lines)
 
 
-def compare(seeds=SEEDS, methods=METHODS, rules=("as-printed",), room="obstacles", target=None,
+def compare(seeds=SEEDS, methods=METHODS, rules=("as-printed",), room="obstacles-tight", target=None,
             until_s=None, out_root=None, workers=2, tolerance=TOLERANCE_M, options=None):
     """All runs (seeds x methods x rules) -> rows, in that order; `workers` processes.
 
@@ -124,7 +124,7 @@ def main(argv=None):
     ap.add_argument("--seeds", default="1-10", help="e.g. 1-10 or 1,2,5")
     ap.add_argument("--methods", default="CLA,COA")
     ap.add_argument("--rules", default="as-printed", help="as-printed, consistent or both, comma-separated")
-    ap.add_argument("--room", default="obstacles")
+    ap.add_argument("--room", default="obstacles-tight")
     ap.add_argument("--target", default=None, help="x,y in metres (default: the room's [target])")
     ap.add_argument("--until", type=float, default=None, help="virtual seconds (default: the mission's 300)")
     ap.add_argument("--out", default="/tmp/fuzzy_compare")

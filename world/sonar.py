@@ -14,7 +14,7 @@ What a receiver hears after a burst, as echo delays: the image-source method ove
   twice-mirrored cylinder  a circle seen through two faces (face 1 -> face 2 -> circle and
            back the same way, order 3): the transducers' second images, each face's loss twice.
            A beam aimed obliquely at a smooth box face is mirrored onto a wall and from there onto
-           a post; that retracing path can be the only echo such a pose has (obstacles room,
+           a post; that retracing path can be the only echo such a pose has (obstacles-tight room,
            wander seed 1 at 18 s: the front-right transducer 1.1 m from the box of books at 48 deg
            incidence, the room corner behind the box, the floor ray stopped by the bin at 2.8 m:
            order 3 gives 113 in at +17 dB over M(r), everything else is below it or blocked)
@@ -77,7 +77,7 @@ DEFAULTS = {
     # Lowering it does make the Fig. 81 map's leg 2 come out right for seeds 1 and 3 (the -60 deg
     # diagonal then loses the wall's perpendicular echo at 30 deg off its axis), but that is a
     # controller-side sensitivity (the convex manoeuvre's open-loop pivot: convex_turn),
-    # and -6 dB leaves a transducer 9 cm from the obstacles room's bin, the bin 33 deg off its
+    # and -6 dB leaves a transducer 9 cm from the obstacles-tight room's bin, the bin 33 deg off its
     # axis, with nothing to hear: the board stalls at 8 s of wander (seeds 1, 2)
     "sonar_sidelobe_db": 0.0,
     "sonar_height_m": 0.30,            # transducers on the top plate, 30 cm above the floor

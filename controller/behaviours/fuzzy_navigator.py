@@ -47,7 +47,7 @@ Policies (each documented; occurrences reported as protocol events, wire "fuzzy"
   about centred), the slow-down window narrows to +-CORRIDOR_WINDOW_DEG
   (params["corridor_window_deg"]; 15 = no narrowing). In a gap the flanking obstacles lie beside
   the swept path, but the diagonals' output sets (flat to +-22.5 deg, zero only at 0, Fig. 70)
-  reach into the gap's direction: in the obstacles room's 0.6 m gap between box and wall both
+  reach into the gap's direction: in the obstacles-tight room's 0.6 m gap between box and wall both
   diagonals read NEAR and the full window held the forward speed at 0 there. One-sided
   obstacles keep the full window. The thesis's rules say nothing about speed (it ran the
   navigator in a simple simulator only, 5.3.6). Off centre (a reading under KEEP_OFF_IN on one
@@ -75,7 +75,7 @@ Policies (each documented; occurrences reported as protocol events, wire "fuzzy"
 - "final-approach" (reported when an episode starts): within FINAL_APPROACH_M
   (params["final_approach_m"]) of the target by odometry, a reading farther than the target
   becomes 255 (nothing heard): it lies beyond the target and cannot block the way to it. The
-  obstacles room's target is 0.4 m from two walls, so without this every sensor is NEAR there
+  obstacles-tight room's target is 0.4 m from two walls, so without this every sensor is NEAR there
   and the robot spins on the spot 0.15 m short of it.
 - Arrival: within TARGET_RADIUS_M of the target by odometry; motors stopped, mission_result set.
 """

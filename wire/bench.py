@@ -23,7 +23,11 @@ RUNS = [("wander", "empty", 60), ("map", "thesis-fig81", 60)]
 
 
 def run_sim(mission: str, room: str, until: int, trace: bool) -> dict:
-    out = Path(tempfile.mkdtemp(prefix=f"bench-{mission}-"))
+    with tempfile.TemporaryDirectory(prefix=f"bench-{mission}-") as tmp:     # nothing left in /tmp
+        return _run_sim_in(Path(tmp), mission, room, until, trace)
+
+
+def _run_sim_in(out: Path, mission: str, room: str, until: int, trace: bool) -> dict:
     cmd = [sys.executable, "-m", "wire.sim", f"MISSION={mission}", f"ROOM={room}", f"UNTIL={until}",
            "SEED=1", f"OUT={out}", f"TRACE={'1' if trace else '0'}"]
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

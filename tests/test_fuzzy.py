@@ -409,14 +409,20 @@ def test_cla_with_consistent_rules_goes_round_an_obstacle_to_the_target(obstacle
     clearance = run(robot, n, 1500)
     assert n.done and robot.mission_result[0] == "success"
     assert clearance > 0.0                                        # never touched the obstacle
-    assert any(e.get("what") == "cla-hold" for e in robot.events)
+    assert any(e.get("what") == "detour" for e in robot.events)    # committed to one side
 
 
-def test_printed_rule_table_does_not_get_round_an_obstacle_on_the_line_to_the_target():
+def test_printed_rule_table_gets_round_an_obstacle_on_the_line_only_with_the_detour():
     robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
     n = make_nav(robot, (3.0, 0.0))
     assert n.rules is fuzzy.TARGET_RULES_AS_PRINTED               # the default
-    assert run(robot, n, 1500) > 0.0 and not n.done               # keeps off it, never past it
+    assert run(robot, n, 1500) > 0.0 and n.done                   # round it, never touching it
+    detours = [e for e in robot.events if e.get("what") == "detour"]
+    assert detours and {e["wire"] for e in detours} == {"fuzzy"}
+    assert len({e["side"] for e in detours}) == 1                 # always round the same side
+    robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
+    n = make_nav(robot, (3.0, 0.0), detour="off")
+    assert run(robot, n, 1500) > 0.0 and not n.done               # plain CLA: off it, never past
 
 
 def test_final_approach_drops_readings_beyond_the_target_and_reports_once():
@@ -501,7 +507,8 @@ def test_plain_cla_without_hold_dithers_closer_than_with_it():
     clear, done = {}, {}
     for hold, slowdown in ((0.0, "window"), (0.0, "path"), (nav.CLA_HOLD, "path")):
         robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
-        n = make_nav(robot, (3.0, 0.0), fuzzy_rules="consistent", cla_hold=hold, slowdown=slowdown)
+        n = make_nav(robot, (3.0, 0.0), fuzzy_rules="consistent", cla_hold=hold, slowdown=slowdown,
+                     detour="off")
         clear[hold, slowdown], done[hold, slowdown] = run(robot, n, 1500), n.done
     assert clear[0.0, "window"] < 0.0 and clear[0.0, "path"] < 0.0   # dithers into it either way
     assert clear[nav.CLA_HOLD, "path"] > 0.0 and done[nav.CLA_HOLD, "path"]
@@ -549,9 +556,14 @@ def test_front_reading_off_the_path_does_not_hold_the_robot_in_the_box_trap():
 @pytest.mark.parametrize("method", ["MOM", "COA"])
 def test_mom_and_coa_stall_in_front_of_the_obstacle(method):
     robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
-    n = make_nav(robot, (3.0, 0.0), defuzz=method, fuzzy_rules="consistent")
+    n = make_nav(robot, (3.0, 0.0), defuzz=method, fuzzy_rules="consistent", slowdown="window")
     clearance = run(robot, n, 400)
     assert not n.done and 0.4 < clearance < 0.5 and robot.vel == [0, 0]
+    robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
+    n = make_nav(robot, (3.0, 0.0), defuzz=method, fuzzy_rules="consistent")   # the "free" law
+    clearance = run(robot, n, 400)          # nearer (its path blocked only at STOP_M), no contact
+    assert not n.done and nav.STOP_M < clearance < 0.3 and robot.vel[0] == -robot.vel[1]
+    assert not any(e.get("what") == "detour" for e in robot.events)   # the detour is CLA's only
 
 
 def test_navigator_boxed_in_spins_and_reports():
@@ -573,6 +585,8 @@ def test_navigator_rejects_bad_params():
         make_nav(robot, (1.0, 0.0), defuzz="BOA")
     with pytest.raises(ValueError):
         make_nav(robot, (1.0, 0.0), slowdown="brake")
+    with pytest.raises(ValueError):
+        make_nav(robot, (1.0, 0.0), detour="both")
 
 
 def test_create_tasks_uses_the_listing_priorities(monkeypatch):
@@ -601,3 +615,125 @@ def test_create_tasks_uses_the_listing_priorities(monkeypatch):
     navigator = nav.create_tasks(k, bb, {"target": (1, 1), "start": (0, 0, 0), "defuzz": "COA"})
     assert k.created == [(11, "Acquire_Sonar_Data", bb), (16, "Fuzzy_Navigator", bb)]
     assert navigator.method == "COA" and navigator.hw is fake_motion
+
+
+# ---- the "free" speed law and the detour -----------------------------------------------------
+
+FAR = {name: 255.0 for name in fuzzy.DIRECTION_CENTRES}
+
+
+def test_free_length_is_the_path_before_the_body_meets_a_reading():
+    free, side = nav.free_length({**FAR, "Forward": 20.0}, 0.0)
+    assert free == pytest.approx(20 * 0.0254, abs=nav.PATH_STEP_M)          # body meets it head-on
+    assert side in (-1, 1)
+    assert nav.free_length(FAR, 0.0) == (nav.PATH_LOOK_M, 0)                 # nothing heard
+    assert nav.free_length({**FAR, "Forward": 20.0}, -40.0)[0] > 0.45         # an arc off it
+    assert nav.free_length({**FAR, "Forward": 20.0}, 90.0) == (0.0, 0)       # no forward part
+
+
+def test_free_length_places_a_front_contact_at_the_rim_and_sides_as_read():
+    assert nav.free_length({**FAR, "Forward": 7.0}, 0.0)[0] < nav.STOP_M     # 6-8 in: at the rim
+    assert nav.free_length({**FAR, "Forward": 7.0}, -60.0)[0] < nav.STOP_M   # any arc starts there
+    assert nav.free_length({**FAR, "Forward": 9.0}, 0.0)[0] > nav.STOP_M     # 9 in: as read
+    beside = {**FAR, "Right": 6.0, "Left": 6.0}                              # a 0.6 m gap, centred
+    assert nav.free_length(beside, 0.0) == (nav.PATH_LOOK_M, 0)
+    assert nav.free_length({**FAR, "Right_Forward": 4.0}, 0.0)[1] == 1       # met on the right
+    assert nav.free_length({**FAR, "Left_Forward": 2.0}, 0.0)[1] == -1      # (at -60 deg: nearer)
+
+
+def test_speed_factor_ramps_from_stop_to_go():
+    assert nav.speed_factor(nav.STOP_M) == 0.0 and nav.speed_factor(0.0) == 0.0
+    assert nav.speed_factor(nav.GO_M) == 1.0 and nav.speed_factor(1.0) == 1.0
+    assert nav.speed_factor((nav.STOP_M + nav.GO_M) / 2) == pytest.approx(0.5)
+
+
+def test_free_law_has_no_creep_and_turns_away_from_a_blocker_on_the_spot():
+    assert nav.wheel_velocities(0.0, slow=0.99, creep=0.0) == (0, 0)
+    assert nav.wheel_velocities(0.0, slow=0.99) == (1, 1)                 # the window's MIN_CREEP
+    robot = FakeRobot((0.0, 0.0, 0.0))
+    n = make_nav(robot, (3.0, 0.0))
+    touching = {**FAR, "Forward": 7.0}                                     # front at the rim
+    d = fuzzy.decide(0.0, touching)
+    assert n.forward_slowdown(d, touching, 0.0, 0.0) in ((1, -1), (-1, 1))  # spins, never creeps
+    assert n.forward_slowdown(d, touching, 0.5, 0.0) in ((1, -1), (-1, 1))
+    blocked = [e for e in robot.events if e.get("what") == "path-blocked"]
+    assert len(blocked) == 1 and blocked[0]["free_m"] < nav.STOP_M          # once per episode
+    assert n.forward_slowdown(d, FAR, 0.0, 0.0) == (8, 8)                   # clear: full speed
+
+
+def test_way_to_the_target_is_shut_by_its_set_or_by_its_path():
+    assert not nav.way_shut(fuzzy.decide(0.0, FAR), FAR)
+    ahead = {**FAR, "Forward": 12.0}
+    assert nav.way_shut(fuzzy.decide(10.0, ahead), ahead)                  # Forward NEAR 1 at 10
+    diag = {**FAR, "Right_Forward": 10.0}               # 10 deg right: the set is open there ...
+    d = fuzzy.decide(10.0, diag)
+    assert d.disallowed[X == 10.0][0] < nav.DETOUR_LEVEL and nav.way_shut(d, diag)   # ... path not
+    assert nav.free_length(diag, 10.0)[0] < nav.DETOUR_OPEN_M
+    assert not nav.way_shut(fuzzy.decide(-10.0, diag), diag)
+    behind = fuzzy.decide(150.0, FAR)
+    assert not nav.way_shut(behind, FAR)                                   # behind: the set only
+
+
+def test_detour_side_goes_away_from_the_nearer_flank_else_with_cla():
+    assert nav.detour_side({**FAR, "Right_Forward": 7.0, "Left": 13.0}, 5.0) == -1
+    assert nav.detour_side({**FAR, "Left_Forward": 9.0}, -5.0) == 1
+    assert nav.detour_side({**FAR, "Left": 12.0, "Right": 13.0}, -5.0) == -1   # within the margin
+    assert nav.detour_side(FAR, 3.0) == 1 and nav.detour_side(FAR, 0.0) == 1
+
+
+def test_detour_steers_by_cla_on_its_half_of_the_fused_set():
+    d = fuzzy.decide(-10.0, {**FAR, "Forward": 10.0}, "CLA")               # box straight ahead
+    left, how = nav.detour_steering(d, -1)
+    right, _ = nav.detour_steering(d, 1)
+    assert how == "cla" and left < -10.0 < right
+    half = nav.half_set(d.fused, -10.0, -1)
+    assert not half[X > -10.0].any() and left == pytest.approx(fuzzy.defuzz_cla(half))
+
+
+def test_detour_falls_back_to_the_free_edge_nearest_the_target():
+    # target 45 deg right, the printed table sends it to Right (90): nothing left of 45 is desired
+    d = fuzzy.decide(45.0, {**FAR, "Right_Forward": 10.0, "Right": 10.0}, "CLA")
+    assert fuzzy.defuzz_cla(nav.half_set(d.fused, 45.0, -1)) is None
+    angle, how = nav.detour_steering(d, -1)
+    assert how == "edge" and angle == pytest.approx(11.0)      # Right_Forward's set under 0.5
+    assert d.disallowed[X == angle][0] < nav.DETOUR_LEVEL <= d.disallowed[X == angle + 1][0]
+
+
+def test_detour_commits_while_the_way_is_shut_and_ends_when_it_opens():
+    robot = FakeRobot((0.0, 0.0, 0.0))
+    n = make_nav(robot, (3.0, 0.0))
+    n.begin()
+    detours = lambda: [e for e in robot.events if e.get("what") == "detour"]
+    robot.distance[:9] = [12, 255, 255, 255, 255, 255, 255, 255, 12]       # the way ahead shut
+    n.step()
+    assert n.side is not None and len(detours()) == 1
+    side = n.side
+    robot.distance[:9] = [12, 255, 255, 255, 255, 255, 12, 255, 12]        # now a left flank, too
+    n.step()
+    assert n.side == side and len(detours()) == 1                          # committed: kept
+    robot.distance[:9] = [255] * 9                                         # open again
+    n.step()
+    assert n.side is None
+    robot.distance[:9] = [12, 255, 255, 255, 255, 255, 255, 255, 12]
+    n.step()
+    assert len(detours()) == 2 and detours()[1]["side"] in ("left", "right")
+
+
+def test_detour_off_keeps_plain_cla_and_reports_nothing():
+    robot = FakeRobot((0.0, 0.0, 0.0))
+    n = make_nav(robot, (3.0, 0.0), detour="off")
+    n.begin()
+    robot.distance[:9] = [12, 255, 255, 255, 255, 255, 255, 255, 12]
+    n.step()
+    assert n.side is None and not [e for e in robot.events if e.get("what") == "detour"]
+    assert n.last_decision.steering == pytest.approx(-33.7, abs=0.2)
+
+
+def test_box_straight_ahead_on_the_line_is_rounded_on_one_side():
+    """The obstacles room's trap in small: a box on the start-target line, printed table."""
+    robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.0, 0.25)])
+    n = make_nav(robot, (3.0, 0.3))
+    clearance = run(robot, n, 2000)
+    assert n.done and clearance > 0.05
+    sides = {e["side"] for e in robot.events if e.get("what") == "detour"}
+    assert len(sides) == 1

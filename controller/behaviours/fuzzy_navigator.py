@@ -12,7 +12,8 @@ Tasks created by `create_tasks` (priorities as App. 4's #defines, robot.md secti
 
 Supported: odometry from Read_Actual_Counts (2000 counts/rev, 8.29576 in/rev, track 31.0 in / pi
 = 9.87 in, midpoint integration, 24-bit counter wrap); steering to motor velocities; MOM / COA /
-CLA selectable (params["defuzz"]); decision log and plots in out_dir/fuzzy/.
+CLA selectable (params["defuzz"]); decision log (each pass's readings, set digests, angles,
+detour side, wheel velocities) and plots in out_dir/fuzzy/.
 Not modelled: the thesis's development tool (5.3.6).
 
 Policies (each documented; occurrences reported as protocol events, wire "fuzzy"):
@@ -20,11 +21,28 @@ Policies (each documented; occurrences reported as protocol events, wire "fuzzy"
 - "no-allowed-direction": the fused set is empty; the robot spins in place towards the least
   disallowed direction (ties: the one nearest the target angle; right if it is 0 or 180).
 - "cla-tie": two largest CLA subsets have equal area; the one nearest straight ahead is taken.
-- "cla-hold" (reported when a hold episode starts): with CLA, the subset containing the previous
-  steering direction is kept while its area is at least CLA_HOLD (params["cla_hold"], 0 = the
-  thesis's plain CLA) times the largest. Plain CLA is purely reactive: with an obstacle between
-  robot and target, each small turn makes the other side's subset the larger one, and the robot
-  dithers into the obstacle (shown by the tests); the hold commits it to one side.
+- "cla-hold" (reported when a hold episode starts; not while a detour is committed): with CLA,
+  the subset containing the previous steering direction is kept while its area is at least
+  CLA_HOLD (params["cla_hold"], 0 = the thesis's plain CLA) times the largest. Plain CLA is
+  purely reactive: with an obstacle between robot and target, each small turn makes the other
+  side's subset the larger one, and the robot dithers into the obstacle (shown by the tests).
+  The hold alone does not commit it to a side of a box straight ahead: the subset it keeps lives
+  in the robot's frame and shrinks as the robot turns away from the target, because the printed
+  table sends a target 45 deg off to the 90 deg set (+-45 -> +-90): turning left round the
+  obstacles room's box puts the target 25-30 deg right, the right-hand subset (the 90 deg set
+  beside the box) outgrows the held one 10:1 and the robot turns back; it swung between 20 and
+  57 deg heading in front of the box's corner for the rest of the run.
+- "detour" (reported when a commitment starts; params["detour"] = "side", the default, or "off"
+  = the hold alone), CLA only: while the way to the target is shut (mu_Disallowed at the target
+  angle DETOUR_LEVEL or more, or less than DETOUR_OPEN_M of free path along the arc towards it,
+  see free_length), the robot keeps to one side of the target: CLA runs on the fused set's half
+  on that side of the target angle only (half_set). The side is chosen when the way shuts: away
+  from the nearer flank (the diagonal and side readings, DETOUR_SIDE_MARGIN_IN nearer than the
+  other's) or else the side CLA's own angle lies on. The commitment ends when the way opens.
+  "detour-edge" (reported when an episode starts): that half is empty (the printed table's
+  desired set lies wholly on the other side: a target 45 deg off desires only 45-135 deg), so
+  the steering is the direction on the committed side nearest the target whose mu_Disallowed is
+  under DETOUR_LEVEL, the edge of the obstacle's set: the robot follows the obstacle round.
 - "sonar-stale" (reported when an episode starts): no sonar packet for SONAR_STALE_S
   (params["sonar_stale_s"]); the readings are old, so the robot stands still until packets
   resume. The hook is chained behind the host's bb.on_packet by create_tasks; without it (bench
@@ -33,17 +51,34 @@ Policies (each documented; occurrences reported as protocol events, wire "fuzzy"
   (params["keep_off_in"]) adds KEEP_OFF_GAIN deg per inch short to the steering angle, away from
   it. The fuzzy rules disallow only the obstacle's own direction, so CLA may steer past a bin
   with it 5 in off the side; the board hears nothing nearer than 6 in and would then stall.
-- Steering: forward part BASE_VELOCITY * max(0, cos(angle)) * (1 - slow), slow = the largest
-  mu_Disallowed within +-SLOW_WINDOW_DEG of the angle (the robot's width), at least MIN_CREEP
-  while positive (a symmetric valley in front of an obstacle cannot stall it short of the point
-  where CLA splits the set); turning part the wheel speed difference that would turn through the
+- Speed, params["slowdown"] = "free" (the default: one law in place of the three layers below,
+  which remain as "path" and "window" for comparison runs): the forward part is
+  BASE_VELOCITY * max(0, cos(angle)) * clip((free - STOP_M) / (GO_M - STOP_M), 0, 1), free =
+  how far the centre may follow the arc towards the steering angle (swept_arc) before the body's
+  strip (+-PATH_HALF_WIDTH_M) meets an obstacle placed by any reading (body + reading from the
+  centre across the +-BEAM_HALF_DEG beam; a front reading CONTACT_IN or less at the rim: the
+  board reports 6-8 in for an obstacle touching it). No creep: with the path blocked the robot
+  turns on the spot (its round body sweeps nothing new), and with the steering under 1 deg it
+  turns away from the side the blocker lies on ("path-blocked", reported when an episode starts).
+  The window's MIN_CREEP is what crept the robot into the obstacles room's box: steering 88 deg
+  with the front and diagonal NEAR, the window's slow was 0.76, so the forward part was raised to
+  1 count/sample while it turned towards the box face; the body closed to 1 cm, an echo fell
+  inside the blanking and the sonar board stalled (echo-wait-stalled). The obstacle beside the
+  path (a gap) or off it (a front reading while CLA steers 33 deg away) slows nothing; one on it
+  stops the robot at STOP_M whatever the fuzzy sets say. The thesis's rules say nothing about
+  speed (5.3.6: a simple simulator only). The turning part is the one below.
+- "window"/"path" speed (the earlier layers): forward part BASE_VELOCITY * max(0, cos(angle)) *
+  (1 - slow), slow = the largest mu_Disallowed within +-SLOW_WINDOW_DEG of the angle (the
+  robot's width), at least MIN_CREEP while positive (a symmetric valley in front of an obstacle
+  cannot stall it short of the point where CLA splits the set). All policies: turning part the
+  wheel speed difference that would turn through the
   angle in STEER_TIME_S, at most +-MAX_TURN (about 35 deg/s: 15 deg per sonar packet, so the
   readings keep up with the turn); both summed, clamped to +-MAX_VELOCITY and rounded to whole
   counts per sample (the HCTL-1100 takes integer velocities). Both rounding to 0 with the angle
   1 deg or more: the robot turns on the spot at 1 count per sample.
-- "corridor-slowdown" (reported when an episode starts): when mu_Disallowed reaches
-  CORRIDOR_NEAR on both sides of the angle (more than SLOW_WINDOW_DEG and at most
-  CORRIDOR_FLANK_DEG off) and the keep-off bias is at most CORRIDOR_MAX_BIAS_DEG (the robot
+- "corridor-slowdown" ("window" and "path" only; reported when an episode starts): when
+  mu_Disallowed reaches CORRIDOR_NEAR on both sides of the angle (more than SLOW_WINDOW_DEG and
+  at most CORRIDOR_FLANK_DEG off) and the keep-off bias is at most CORRIDOR_MAX_BIAS_DEG (the robot
   about centred), the slow-down window narrows to +-CORRIDOR_WINDOW_DEG
   (params["corridor_window_deg"]; 15 = no narrowing). In a gap the flanking obstacles lie beside
   the swept path, but the diagonals' output sets (flat to +-22.5 deg, zero only at 0, Fig. 70)
@@ -53,8 +88,8 @@ Policies (each documented; occurrences reported as protocol events, wire "fuzzy"
   navigator in a simple simulator only, 5.3.6). Off centre (a reading under KEEP_OFF_IN on one
   side, 6-8 in being all the board reports at contact) it keeps the full window and turns away
   first: narrowing there drove the robot into the box's edge and corner.
-- "path-clear" (reported when an episode starts; params["slowdown"] = "path", the default, or
-  "window" = the slow-down above alone): the front pair's reading (Forward) does not slow the
+- "path-clear" (reported when an episode starts; params["slowdown"] = "path", or "window" = the
+  slow-down above alone): the front pair's reading (Forward) does not slow the
   robot when the obstacle it places lies clear of the swept path: at PATH_HALF_WIDTH_M or more
   from every point of the arc the centre would follow at full speed towards the steering angle
   (swept_arc: up to PATH_LOOK_M and PATH_SWEEP_DEG of turn), the obstacle being body + reading
@@ -135,6 +170,9 @@ BEAM_SAMPLES = 7
 CONTACT_IN = 8.0           # a reading this short may be an obstacle touching the rim: the board
                            # hears nothing inside its 6 in blanking and reports 6-8 in (the close
                            # multiples) with the box 1.5 cm off the rim
+CONTACT_BEARING_DEG = 0.0   # ... placed at the rim only for the front pair, whose beam covers the
+                            # path: a diagonal or side 6-8 in off is as read (the obstacles-tight
+                            # room's gap leaves 2 cm beside the body, the bin 17 cm)
 PATH_LOOK_M = 1.0          # how far along the arc to look (NEAR is 0 from 36 in = 0.91 m)
 PATH_SWEEP_DEG = 90.0      # ... and through at most this much turn (the next decisions re-plan)
 PATH_STEP_M = 0.02
@@ -142,7 +180,13 @@ PATH_SENSORS = ("Forward",)  # the readings trusted to place an obstacle off the
                              # front transducers; a diagonal or side at a box's oblique face hears
                              # its far edge or nothing (seed 4: 20 in on the diagonal, 78 in on the
                              # side, with the box's corner at the rim)
-SLOWDOWN_POLICIES = ("path", "window")
+SLOWDOWN_POLICIES = ("free", "path", "window")
+STOP_M = 0.12              # "free" speed law: no forward part with this little free path ...
+GO_M = 0.45                # ... full forward part from this much (ramp between)
+DETOUR_POLICIES = ("side", "off")
+DETOUR_LEVEL = 0.5         # the way to the target is shut: mu_Disallowed at it this high, ...
+DETOUR_OPEN_M = GO_M       # ... or less free path than this along the arc towards it
+DETOUR_SIDE_MARGIN_IN = 2.0  # a flank this much nearer than the other picks the detour's side
 FINAL_APPROACH_M = 0.40  # this near the target, readings beyond it are dropped: the room's target
                          # sits 0.4 m from two walls, which NEAR everywhere at 10 in
 FAR_IN = 255.0           # what a dropped reading becomes: the board's "nothing heard"
@@ -196,16 +240,16 @@ def target_angle(pose, target):
 
 
 def wheel_velocities(steer_deg, slow=0.0, base=BASE_VELOCITY, steer_time_s=STEER_TIME_S,
-                     max_velocity=MAX_VELOCITY, max_turn=MAX_TURN):
+                     max_velocity=MAX_VELOCITY, max_turn=MAX_TURN, creep=MIN_CREEP):
     """(left, right) signed counts per sample that steer towards steer_deg (positive = right).
 
     `slow` in 0..1 (how disallowed the steering direction is) takes that fraction off the
-    forward part, which stays at least MIN_CREEP while it is positive.
+    forward part, which stays at least `creep` while it is positive.
     """
     theta = math.radians(steer_deg)
     forward = base * max(0.0, math.cos(theta)) * (1.0 - slow)
     if forward > 1e-9:                      # cos(90 deg) is 6e-17, not 0
-        forward = max(forward, MIN_CREEP)
+        forward = max(forward, creep)
     wheel_in_s = (theta / steer_time_s) * TRACK_IN / 2.0     # right turn: left wheel faster
     turn = max(-max_turn, min(max_turn, wheel_in_s / IN_PER_COUNT * SAMPLE_S))
     clamp = lambda v: max(-max_velocity, min(max_velocity, v))
@@ -258,12 +302,15 @@ def swept_arc(steer_deg, length_m=PATH_LOOK_M, sweep_deg=PATH_SWEEP_DEG, step_m=
     return np.stack([s, np.zeros_like(s)], axis=1)
 
 
-def obstacle_points(name, reading_in, beam=BEAM_HALF_DEG, body=BODY_RADIUS_M):
+def obstacle_points(name, reading_in, beam=BEAM_HALF_DEG, body=BODY_RADIUS_M, contact_in=None):
     """Where the obstacle behind one reading may lie (x ahead, y left, metres from the centre):
-    body + reading from the centre, anywhere across the beam."""
+    body + reading from the centre, anywhere across the beam; at the rim (body) when the reading
+    is contact_in or less (the board reports 6-8 in for an obstacle touching the rim)."""
     bearing = SENSOR_BEARING_DEG[name]
     spread = np.radians(-(bearing + np.linspace(-beam, beam, BEAM_SAMPLES)))   # thesis: + = right
-    r = reading_in * M_PER_IN + body
+    touching = (contact_in is not None and reading_in <= contact_in
+                and abs(bearing) <= CONTACT_BEARING_DEG)
+    r = body if touching else reading_in * M_PER_IN + body
     return np.stack([r * np.cos(spread), r * np.sin(spread)], axis=1)
 
 
@@ -302,6 +349,78 @@ def path_clear(readings, strengths, steer_deg, contact_in=CONTACT_IN, sensors=PA
 def path_slowdown(readings, strengths, steer_deg, **geometry):
     """The largest NEAR strength of an obstacle in the swept path (0 when the path is clear)."""
     return max(path_blockers(readings, strengths, steer_deg, **geometry).values(), default=0.0)
+
+
+def free_length(readings, steer_deg, half_width=PATH_HALF_WIDTH_M, look_m=PATH_LOOK_M,
+                beam=BEAM_HALF_DEG, body=BODY_RADIUS_M, contact_in=CONTACT_IN):
+    """(free m, side): how far the centre may follow swept_arc(steer_deg) before the body's
+    strip (half_width either side) meets an obstacle placed by any reading (obstacle_points),
+    and the side of the arc that first obstacle lies on (+1 right, -1 left, 0 none). look_m
+    when nothing is met; 0 when the arc is empty (no forward part)."""
+    arc = swept_arc(steer_deg, look_m)
+    if not len(arc):
+        return 0.0, 0
+    pts = [obstacle_points(k, r, beam, body, contact_in) for k, r in readings.items()
+           if r * M_PER_IN + body <= look_m + half_width]
+    if not pts:
+        return look_m, 0
+    pts = np.concatenate(pts)
+    gap = np.linalg.norm(arc[:, None, :] - pts[None, :, :], axis=2)
+    rows = np.flatnonzero((gap < half_width - 1e-9).any(axis=1))
+    if not len(rows):
+        return look_m, 0
+    i = int(rows[0])
+    j = min(i + 1, len(arc) - 1)
+    ahead = arc[j] - arc[i] if j > i else arc[i] - arc[max(i - 1, 0)]
+    if not ahead.any():
+        ahead = np.array([1.0, 0.0])
+    rel = pts[int(gap[i].argmin())] - arc[i]
+    cross = ahead[0] * rel[1] - ahead[1] * rel[0]          # > 0: the blocker is left of the arc
+    return float(i * PATH_STEP_M), (-1 if cross > 0 else 1)
+
+
+def speed_factor(free_m, stop=STOP_M, go=GO_M):
+    """The "free" speed law: the fraction of the forward part kept with free_m of free path."""
+    return min(1.0, max(0.0, (free_m - stop) / (go - stop)))
+
+
+def half_set(mu, target_deg, side):
+    """mu with the directions on the other side of target_deg (side -1 = left) set to 0."""
+    off = fuzzy.wrap180(fuzzy.DIRECTIONS - target_deg)
+    return np.where(off * side > 0, mu, 0.0)
+
+
+def detour_steering(d, side, level=DETOUR_LEVEL):
+    """A committed detour's steering angle: CLA of the fused set's half on `side` of the target
+    angle, else (that half empty) the direction on that side nearest the target whose
+    mu_Disallowed is under `level`; (angle or None, how) with how "cla" or "edge"."""
+    angle = fuzzy.defuzz_cla(half_set(d.fused, d.target_angle, side))
+    if angle is not None:
+        return angle, "cla"
+    off = fuzzy.wrap180(fuzzy.DIRECTIONS - d.target_angle)
+    free = (off * side > 0) & (d.disallowed < level)
+    if not free.any():
+        return None, "edge"
+    return float(fuzzy.DIRECTIONS[free][np.abs(off[free]).argmin()]), "edge"
+
+
+def way_shut(d, readings, half_width=PATH_HALF_WIDTH_M, level=DETOUR_LEVEL, open_m=DETOUR_OPEN_M):
+    """Whether the way to the target is shut: mu_Disallowed at the target angle `level` or
+    more, or (target ahead of the axle) less than open_m of free path along the arc to it."""
+    ta = d.target_angle
+    if float(d.disallowed[fuzzy._offset(fuzzy.DIRECTIONS, ta).argmin()]) >= level:
+        return True
+    return abs(ta) < 90.0 and free_length(readings, ta, half_width)[0] < open_m
+
+
+def detour_side(readings, off_deg, margin=DETOUR_SIDE_MARGIN_IN):
+    """Which side of the target a detour commits to (-1 left, +1 right): away from the nearer
+    flank (diagonal and side readings) when one is `margin` nearer than the other, else the side
+    CLA's angle lies on (off_deg = steering - target angle), right when that is 0."""
+    flank = {s: min(readings[k] for k, v in KEEP_OFF_SENSORS.items() if v == s) for s in (-1, 1)}
+    if abs(flank[-1] - flank[1]) >= margin:
+        return 1 if flank[-1] < flank[1] else -1
+    return -1 if off_deg < 0 else 1
 
 
 def keep_off(readings, limit=KEEP_OFF_IN, gain=KEEP_OFF_GAIN):
@@ -355,10 +474,16 @@ class FuzzyNavigator:
         self.slow_window = float(params.get("slow_window_deg", SLOW_WINDOW_DEG))
         self.corridor_window = float(params.get("corridor_window_deg", CORRIDOR_WINDOW_DEG))
         self.in_corridor = False
-        self.slowdown = str(params.get("slowdown") or "path")
+        self.slowdown = str(params.get("slowdown") or "free")
         if self.slowdown not in SLOWDOWN_POLICIES:
             raise ValueError(f"slowdown={self.slowdown!r}: not one of {SLOWDOWN_POLICIES}")
         self.path_clear = False
+        self.blocked = False
+        self.detour = str(params.get("detour") or "side")
+        if self.detour not in DETOUR_POLICIES:
+            raise ValueError(f"detour={self.detour!r}: not one of {DETOUR_POLICIES}")
+        self.side = None                # committed detour side: -1 left, +1 right, None
+        self.on_edge = False
         self.path_half_width = float(params.get("path_half_width_m", PATH_HALF_WIDTH_M))
         self.final_approach = float(params.get("final_approach_m", FINAL_APPROACH_M))
         self.approaching = False
@@ -412,10 +537,11 @@ class FuzzyNavigator:
         prefer = None if self.goal is None else float(fuzzy.wrap180(pose[2] - self.goal))
         d = fuzzy.decide(target_angle(pose, self.target), readings, self.method, self.rules,
                          self.shapes, prefer, self.hold)
-        steer = d.steering
-        holding = "cla-hold" in d.flags
+        steer = self.detour_steer(d, readings, d.steering)
+        holding = "cla-hold" in d.flags and self.side is None
         if holding and not self.holding:
-            self.protocol("cla-hold", kept=round(steer, 3), largest=round(fuzzy.defuzz_cla(d.fused), 3))
+            self.protocol("cla-hold", kept=round(steer, 3),
+                          largest=round(fuzzy.defuzz_cla(d.fused), 3))
         self.holding = holding
         if steer is None:
             steer = least_disallowed(d)
@@ -427,16 +553,26 @@ class FuzzyNavigator:
                 self.protocol("keep-off", bias=round(bias, 3))
             self.keeping_off = bool(bias)
             steer = float(fuzzy.wrap180(steer + bias))
-            slow = self.forward_slowdown(d, readings, steer, bias)
-            left, right = wheel_velocities(steer, slow)
-        if "cla-tie" in d.flags:
+            left, right = self.forward_slowdown(d, readings, steer, bias)
+        if "cla-tie" in d.flags and self.side is None:
             self.protocol("cla-tie", chosen=steer)
         self.goal = (pose[2] - steer) % 360.0       # steering is clockwise, room angles are not
         self.drive(left, right)
         self.record(d, pose, steer, (left, right))
 
     def forward_slowdown(self, d, readings, steer, bias):
-        """How much of the forward speed to take off, by the params["slowdown"] policy."""
+        """The wheel velocities towards steer, the forward part by the params["slowdown"] policy."""
+        if self.slowdown == "free":
+            free, side = free_length(readings, steer, self.path_half_width)
+            factor = speed_factor(free)
+            left, right = wheel_velocities(steer, 1.0 - factor, creep=0.0)
+            blocked = left == right == 0
+            if blocked:                 # straight at a blocker: turn away from it on the spot
+                left, right = (-1, 1) if side > 0 else (1, -1)
+                if not self.blocked:
+                    self.protocol("path-blocked", steer=round(steer, 3), free_m=round(free, 3))
+            self.blocked = blocked
+            return left, right
         disallowed = d.disallowed
         if self.slowdown == "path":
             clear = path_clear(readings, d.obstacle_strengths, steer,
@@ -451,7 +587,26 @@ class FuzzyNavigator:
         if narrowed and not self.in_corridor:
             self.protocol("corridor-slowdown", steer=round(steer, 3), slow=round(slow, 3))
         self.in_corridor = narrowed
-        return slow
+        return wheel_velocities(steer, slow)
+
+    def detour_steer(self, d, readings, steer):
+        """params["detour"] = "side": keep to one side of the target while the way to it is shut."""
+        if self.detour == "off" or self.method != "CLA" or steer is None and self.side is None:
+            return steer
+        if not way_shut(d, readings, self.path_half_width):
+            self.side, self.on_edge = None, False
+            return steer
+        if self.side is None:
+            self.side = detour_side(readings, fuzzy.wrap180(steer - d.target_angle))
+            self.protocol("detour", side="right" if self.side > 0 else "left",
+                          target_angle=round(d.target_angle, 3), steer=round(steer, 3))
+        angle, how = detour_steering(d, self.side)
+        edge = how == "edge"
+        if edge and not self.on_edge:
+            self.protocol("detour-edge", side="right" if self.side > 0 else "left",
+                          steer=None if angle is None else round(angle, 3))
+        self.on_edge = edge
+        return angle
 
     def beyond_target(self, readings, dist_m):
         """Within final_approach_m, drop readings farther than the target: they cannot block it."""
@@ -512,7 +667,8 @@ class FuzzyNavigator:
         if self.log:
             line = {"t": round(self.now_ns() / 1e9, 6), "n": n,
                     "pose": [round(v, 4) for v in pose], "steer": round(steer, 3),
-                    "velocities": list(velocities), **d.summary()}
+                    "velocities": list(velocities), "readings": d.readings, "side": self.side,
+                    **d.summary()}
             self.log.write(json.dumps(line, sort_keys=True, separators=(",", ":")) + "\n")
             self.log.flush()
         if n % self.plot_every == 0:

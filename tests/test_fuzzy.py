@@ -288,6 +288,7 @@ def test_steering_to_wheel_velocities():
 
 BEARINGS = (0, 45, 90, 135, 180, 225, 270, 300, 0)               # robot.md section 6, clockwise
 ROBOT_RADIUS_M = 0.15
+FAR = {name: 255.0 for name in fuzzy.DIRECTION_CENTRES}   # nothing heard anywhere
 
 
 class FakeRobot:
@@ -444,45 +445,25 @@ def test_keep_off_turns_away_from_a_near_side():
     assert nav.keep_off({**far, "Left_Forward": 8.0}) == 8.0
 
 
-def _disallowed(**near_in):
-    far = {name: 255.0 for name in fuzzy.DIRECTION_CENTRES}
-    return fuzzy.disallowed_direction({**far, **near_in})[0]
-
-
-def test_slowdown_narrows_only_between_obstacles_on_both_sides():
-    gap = _disallowed(Left_Forward=8.0, Right_Forward=8.0)         # a gap: both diagonals NEAR
-    assert nav.slowdown(gap, 0.0) == (pytest.approx(5 / 22.5), True)   # -5 deg: LF's slope
-    assert nav.slowdown(gap, -16.0) == (pytest.approx(21 / 22.5), True)
-    assert nav.slowdown(gap, -16.0, corridor=nav.SLOW_WINDOW_DEG) == (1.0, False)  # the old window
-    assert nav.slowdown(gap, -16.0, bias=-8.0) == (1.0, False)      # 2 in off centre: full window
-    assert nav.slowdown(gap, -16.0, bias=-4.0)[1]                    # 1 in off: still a corridor
-    one_side = _disallowed(Left_Forward=8.0)                         # a single obstacle
-    assert nav.slowdown(one_side, -10.0) == (1.0, False)             # full +-15 deg window
-    assert nav.slowdown(one_side, 0.0) == (pytest.approx(15 / 22.5), False)
-    blocked = _disallowed(Left_Forward=8.0, Right_Forward=8.0, Forward=10.0)
-    assert nav.slowdown(blocked, 0.0) == (1.0, True)                 # the path itself is NEAR
-
-
-def test_navigator_reports_a_corridor_once_per_episode():
+def test_navigator_steers_off_a_near_side_and_reports_it_once():
     robot = FakeRobot((0.0, 0.0, 0.0))
-    n = make_nav(robot, (1.0, 0.0), slowdown="window")
+    n = make_nav(robot, (3.0, 0.0))
     n.begin()
-    corridor = lambda: [e for e in robot.events if e.get("what") == "corridor-slowdown"]
-    robot.distance[:9] = [255, 12, 255, 255, 255, 255, 255, 12, 255]   # both diagonals 12 in
+    robot.distance[:9] = [255, 255, 5, 255, 255, 255, 255, 255, 255]   # Right 5 in: -20 deg
     n.step()
     n.step()
-    assert len(corridor()) == 1 and robot.vel[0] > 0 and robot.vel[1] > 0
+    keep = [e for e in robot.events if e.get("what") == "keep-off"]
+    assert len(keep) == 1 and keep[0]["bias"] == -20.0
+    assert robot.vel[nav.LEFT] < robot.vel[nav.RIGHT]                   # turning left, away
     robot.distance[:9] = [255] * 9
     n.step()
-    robot.distance[:9] = [255, 12, 255, 255, 255, 255, 255, 12, 255]
-    n.step()
-    assert len(corridor()) == 2
+    assert robot.vel == [8, 8] and not n.keeping_off
 
 
 def test_wheel_velocities_turn_at_most_max_turn_and_never_stall():
     left, right = nav.wheel_velocities(90.0)
     assert (left, right) == (nav.MAX_TURN, -nav.MAX_TURN)
-    assert nav.wheel_velocities(-3.0, slow=1.0) == (-1, 1)         # forward 0, turn rounds to 0
+    assert nav.wheel_velocities(-3.0, speed=0.0) == (-1, 1)        # forward 0, turn rounds to 0
 
 
 def test_navigator_stands_still_while_sonar_packets_stop():
@@ -503,65 +484,37 @@ def test_navigator_stands_still_while_sonar_packets_stop():
     assert robot.vel == [8, 8]
 
 
-def test_plain_cla_without_hold_dithers_closer_than_with_it():
-    clear, done = {}, {}
-    for hold, slowdown in ((0.0, "window"), (0.0, "path"), (nav.CLA_HOLD, "path")):
+def test_cla_hold_gets_round_an_obstacle_that_plain_cla_stalls_in_front_of():
+    clear, done, holds = {}, {}, {}
+    for hold in (0.0, nav.CLA_HOLD):
         robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
-        n = make_nav(robot, (3.0, 0.0), fuzzy_rules="consistent", cla_hold=hold, slowdown=slowdown,
-                     detour="off")
-        clear[hold, slowdown], done[hold, slowdown] = run(robot, n, 1500), n.done
-    assert clear[0.0, "window"] < 0.0 and clear[0.0, "path"] < 0.0   # dithers into it either way
-    assert clear[nav.CLA_HOLD, "path"] > 0.0 and done[nav.CLA_HOLD, "path"]
-
-
-def test_path_check_blocks_only_obstacles_in_the_swept_strip():
-    far = {name: 255.0 for name in fuzzy.DIRECTION_CENTRES}
-    ahead = {**far, "Forward": 18.0}                    # full NEAR, 0.61 m from the centre
-    mu = fuzzy.near_strengths(ahead)
-    assert nav.path_blockers(ahead, mu, 0.0) == {"Forward": 1.0}
-    assert nav.path_slowdown(ahead, mu, 10.0) == 1.0   # the beam's edge: still in the strip
-    # the box trap (seed 4): steering 33 deg off the front reading clears it
-    assert nav.path_blockers(ahead, mu, -33.0) == {}
-    assert nav.path_clear(ahead, mu, -33.0) == {"Forward"}
-    assert nav.path_clear(ahead, mu, 0.0) == set()
-    assert nav.path_clear(ahead, mu, -33.0, half_width=0.4) == set()   # a wider body: touches
-    touching = {**far, "Forward": 7.0}                  # may be at the rim: never cleared
-    assert nav.path_clear(touching, fuzzy.near_strengths(touching), -60.0) == set()
-    gap = {**far, "Left_Forward": 10.0, "Right_Forward": 10.0, "Left": 6.0, "Right": 6.0}
-    assert nav.path_blockers(gap, fuzzy.near_strengths(gap), 0.0) == {}   # a centred 0.6 m gap
-    assert "Right_Forward" in nav.path_blockers(gap, fuzzy.near_strengths(gap), 40.0)
-    diag = {**far, "Right_Forward": 20.0}                          # only the front pair is trusted
-    assert nav.path_clear(diag, fuzzy.near_strengths(diag), -40.0) == set()
-    behind = {**far, "Rear": 5.0}
-    assert nav.path_blockers(behind, fuzzy.near_strengths(behind), 0.0) == {}
+        n = make_nav(robot, (3.0, 0.0), fuzzy_rules="consistent", cla_hold=hold, detour="off")
+        clear[hold], done[hold] = run(robot, n, 1500), n.done
+        holds[hold] = [e for e in robot.events if e.get("what") == "cla-hold"]
+    assert not done[0.0] and clear[0.0] > 0.0 and not holds[0.0]   # plain CLA: off it, never past
+    assert done[nav.CLA_HOLD] and clear[nav.CLA_HOLD] > 0.0 and holds[nav.CLA_HOLD]
 
 
 def test_front_reading_off_the_path_does_not_hold_the_robot_in_the_box_trap():
-    sent = {}
-    for slowdown in ("window", "path"):
-        robot = FakeRobot((0.0, 0.0, 0.0))
-        n = make_nav(robot, (1.0, 0.0), slowdown=slowdown)
-        n.begin()
-        robot.distance[:9] = [18, 255, 255, 255, 255, 255, 255, 255, 18]   # 18 in: full NEAR
-        n.step()
-        n.step()
-        assert n.last_decision.steering == pytest.approx(-33.7, abs=0.1)     # CLA: left of it
-        sent[slowdown] = (robot.vel[nav.LEFT], robot.vel[nav.RIGHT])
-        clear = [e for e in robot.events if e.get("what") == "path-clear"]
-        assert len(clear) == (slowdown == "path")
-    assert sent["window"] == (-3, 3)                               # spins on the spot: the trap
-    assert sent["path"] == (4, 10)                                 # drives off to the left
+    robot = FakeRobot((0.0, 0.0, 0.0))
+    n = make_nav(robot, (1.0, 0.0), detour="off")
+    n.begin()
+    robot.distance[:9] = [18, 255, 255, 255, 255, 255, 255, 255, 18]   # 18 in: full NEAR
+    n.step()
+    n.step()
+    steer = n.last_decision.steering
+    assert steer == pytest.approx(-33.7, abs=0.1)                        # CLA: left of it
+    assert (robot.vel[nav.LEFT], robot.vel[nav.RIGHT]) == (4, 10)        # drives off to the left
+    ahead = {**FAR, "Forward": 18.0}
+    assert nav.free_length(ahead, steer) == (nav.PATH_LOOK_M, 0)         # the box is off its arc
+    assert nav.free_length(ahead, 0.0)[0] < 0.5                          # but on the straight one
 
 
 @pytest.mark.parametrize("method", ["MOM", "COA"])
 def test_mom_and_coa_stall_in_front_of_the_obstacle(method):
     robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
-    n = make_nav(robot, (3.0, 0.0), defuzz=method, fuzzy_rules="consistent", slowdown="window")
-    clearance = run(robot, n, 400)
-    assert not n.done and 0.4 < clearance < 0.5 and robot.vel == [0, 0]
-    robot = FakeRobot((0.0, 0.0, 0.0), obstacles=[(1.5, 0.05, 0.2)])
-    n = make_nav(robot, (3.0, 0.0), defuzz=method, fuzzy_rules="consistent")   # the "free" law
-    clearance = run(robot, n, 400)          # nearer (its path blocked only at STOP_M), no contact
+    n = make_nav(robot, (3.0, 0.0), defuzz=method, fuzzy_rules="consistent")
+    clearance = run(robot, n, 400)          # its path blocked at STOP_M: no contact
     assert not n.done and nav.STOP_M < clearance < 0.3 and robot.vel[0] == -robot.vel[1]
     assert not any(e.get("what") == "detour" for e in robot.events)   # the detour is CLA's only
 
@@ -583,8 +536,6 @@ def test_navigator_rejects_bad_params():
         nav.FuzzyNavigator(robot, {"start": (0, 0, 0)}, robot, lambda: 0)
     with pytest.raises(ValueError):
         make_nav(robot, (1.0, 0.0), defuzz="BOA")
-    with pytest.raises(ValueError):
-        make_nav(robot, (1.0, 0.0), slowdown="brake")
     with pytest.raises(ValueError):
         make_nav(robot, (1.0, 0.0), detour="both")
 
@@ -617,10 +568,7 @@ def test_create_tasks_uses_the_listing_priorities(monkeypatch):
     assert navigator.method == "COA" and navigator.hw is fake_motion
 
 
-# ---- the "free" speed law and the detour -----------------------------------------------------
-
-FAR = {name: 255.0 for name in fuzzy.DIRECTION_CENTRES}
-
+# ---- the speed law and the detour -----------------------------------------------------
 
 def test_free_length_is_the_path_before_the_body_meets_a_reading():
     free, side = nav.free_length({**FAR, "Forward": 20.0}, 0.0)
@@ -629,6 +577,7 @@ def test_free_length_is_the_path_before_the_body_meets_a_reading():
     assert nav.free_length(FAR, 0.0) == (nav.PATH_LOOK_M, 0)                 # nothing heard
     assert nav.free_length({**FAR, "Forward": 20.0}, -40.0)[0] > 0.45         # an arc off it
     assert nav.free_length({**FAR, "Forward": 20.0}, 90.0) == (0.0, 0)       # no forward part
+    assert nav.free_length({**FAR, "Rear": 5.0}, 0.0) == (nav.PATH_LOOK_M, 0)  # behind: never met
 
 
 def test_free_length_places_a_front_contact_at_the_rim_and_sides_as_read():
@@ -648,17 +597,15 @@ def test_speed_factor_ramps_from_stop_to_go():
 
 
 def test_free_law_has_no_creep_and_turns_away_from_a_blocker_on_the_spot():
-    assert nav.wheel_velocities(0.0, slow=0.99, creep=0.0) == (0, 0)
-    assert nav.wheel_velocities(0.0, slow=0.99) == (1, 1)                 # the window's MIN_CREEP
+    assert nav.wheel_velocities(0.0, speed=0.01) == (0, 0)                # 0.08 counts: none
     robot = FakeRobot((0.0, 0.0, 0.0))
     n = make_nav(robot, (3.0, 0.0))
     touching = {**FAR, "Forward": 7.0}                                     # front at the rim
-    d = fuzzy.decide(0.0, touching)
-    assert n.forward_slowdown(d, touching, 0.0, 0.0) in ((1, -1), (-1, 1))  # spins, never creeps
-    assert n.forward_slowdown(d, touching, 0.5, 0.0) in ((1, -1), (-1, 1))
+    assert n.forward_speed(touching, 0.0) in ((1, -1), (-1, 1))  # spins, never creeps
+    assert n.forward_speed(touching, 0.5) in ((1, -1), (-1, 1))
     blocked = [e for e in robot.events if e.get("what") == "path-blocked"]
     assert len(blocked) == 1 and blocked[0]["free_m"] < nav.STOP_M          # once per episode
-    assert n.forward_slowdown(d, FAR, 0.0, 0.0) == (8, 8)                   # clear: full speed
+    assert n.forward_speed(FAR, 0.0) == (8, 8)                   # clear: full speed
 
 
 def test_way_to_the_target_is_shut_by_its_set_or_by_its_path():

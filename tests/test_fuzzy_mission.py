@@ -1,19 +1,14 @@
-"""The fuzzy mission end to end (issue 6): MISSION=fuzzy ROOM=obstacles-tight, the whole robot in process.
+"""The fuzzy mission end to end (issue 6): MISSION=fuzzy in both obstacle rooms, whole robot in process.
 
-A reduced version of `python -m wire.fuzzy_compare`, CLA to the room's target, which lies behind
-the cardboard box as seen from the start. What the emulated robot achieves today: with 5.3.5's
-rule table as printed it never collides; since a front reading clear of the swept path no longer
-holds the forward speed ("path-clear") it leaves the trap 0.45 m in front of the box, gets
-through the 0.6 m gap between box and wall and reaches the target, really (world pose) and not
-only by odometry, on 9 of seeds 1-10 (a test), among them 2 and 3; seed 1 stops when the sonar board stalls (echo-wait-stalled,
-17.4 s: the right-side transducer aims at the room corner hidden behind the box of books, and
-the floor and the wall's diffuse scatter, its only echoes, lie 0-2 dB under M(r), so about one
-ping in 100-300 there hears nothing). Of seeds 1-10 it reaches on 9 (5/10 with the slow-down
-window alone, `--set slowdown=window`); COA on none (it stops in front of the box). With the
-table made consistent (each term to its same-centred direction, as 5.3.1's worked example
-reads it) it reaches on seed 3; on seed 2 it now touches the box's corner (the diagonal and the
-side read 7-8 in, contact, and the slow-down window lets it creep on), which the window alone
-(`slowdown=window`) avoids on that seed. The path plot and the fuzzy-set plots must be written.
+A reduced `python -m wire.fuzzy_compare`: CLA with 5.3.5's rule table as printed, seeds 1-10,
+150 s, in `obstacles` (target (3.0, 1.8)) and `obstacles-tight` (the old layout, target
+(3.1, 2.1)); in both the target lies behind the cardboard box as seen from the start. Measured
+with the defaults (detour "side", the free-path speed law): obstacles 10/10 reached,
+obstacles-tight 9/10 (seed 4: the sonar board stalls on the rear transducer at 25.8 s), no
+collision in either; reached = mission success, no collision, world pose within 0.25 m. The
+tests ask for at least 8 of 10 and seeds 2 and 3. With the table made consistent (each term to
+its same-centred direction, as 5.3.1's worked example reads it) seeds 2 and 3 reach
+obstacles-tight's target too. The path plot and the fuzzy-set plots must be written.
 """
 import json
 import math
@@ -23,6 +18,7 @@ import pytest
 from wire import fuzzy_compare
 from world.room import load_room
 
+ROOMS = ("obstacles", "obstacles-tight")
 SEEDS = tuple(range(1, 11))
 UNTIL_S = 150.0
 
@@ -42,26 +38,33 @@ def _behind_an_obstacle(room):
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    out = tmp_path_factory.mktemp("fuzzy_mission")
-    rows = fuzzy_compare.compare(SEEDS, ("CLA",), ("as-printed",), until_s=UNTIL_S,
-                                 out_root=str(out), workers=2)
-    return out, rows
+    """{room: (out dir, rows)}: the 10-seed CLA compare in each room."""
+    out = {}
+    for room in ROOMS:
+        root = tmp_path_factory.mktemp(f"fuzzy_mission_{room}")
+        out[room] = root, fuzzy_compare.compare(SEEDS, ("CLA",), ("as-printed",), room=room,
+                                                until_s=UNTIL_S, out_root=str(root), workers=2)
+    return out
 
 
-def test_room_target_is_behind_an_obstacle():
-    assert _behind_an_obstacle(load_room("obstacles-tight"))
+@pytest.mark.parametrize("room", ROOMS)
+def test_room_target_is_behind_an_obstacle(room):
+    assert _behind_an_obstacle(load_room(room))
 
 
-def test_cla_with_the_printed_table_never_collides(runs):
-    _, rows = runs
+@pytest.mark.parametrize("room", ROOMS)
+def test_cla_with_the_printed_table_never_collides(runs, room):
+    _, rows = runs[room]
     report = fuzzy_compare.table(rows)
     assert [r["seed"] for r in rows] == list(SEEDS)
+    assert all(r["target"] == list(load_room(room).target) for r in rows), report
     assert all(r["collisions"] == 0 for r in rows), report
 
 
-def test_cla_with_the_printed_table_reaches_the_target_on_8_of_10_seeds(runs):
+@pytest.mark.parametrize("room", ROOMS)
+def test_cla_with_the_printed_table_reaches_the_target_on_8_of_10_seeds(runs, room):
     """Issue 6 acceptance: reached = mission success, no collision, world pose within 0.25 m."""
-    _, rows = runs
+    _, rows = runs[room]
     report = fuzzy_compare.table(rows)
     print(report)
     assert sum(r["reached"] for r in rows) >= 8, report
@@ -69,18 +72,16 @@ def test_cla_with_the_printed_table_reaches_the_target_on_8_of_10_seeds(runs):
 
 
 def test_cla_with_the_consistent_table_gets_round_the_box(tmp_path):
-    rows = fuzzy_compare.compare((3,), ("CLA",), ("consistent",), until_s=160.0,
-                                 out_root=str(tmp_path / "path"), workers=1)
-    rows += fuzzy_compare.compare((2,), ("CLA",), ("consistent",), until_s=160.0,
-                                  out_root=str(tmp_path / "window"), workers=1,
-                                  options={"slowdown": "window"})
+    rows = fuzzy_compare.compare((2, 3), ("CLA",), ("consistent",), room="obstacles-tight",
+                                 until_s=UNTIL_S, out_root=str(tmp_path), workers=2)
     report = fuzzy_compare.table(rows)
     assert all(r["reached"] and r["collisions"] == 0 for r in rows), report
     assert all(r["final_error_m"] <= 0.25 for r in rows), report
 
 
-def test_path_and_fuzzy_set_plots_are_written(runs):
-    out, rows = runs
+@pytest.mark.parametrize("room", ROOMS)
+def test_path_and_fuzzy_set_plots_are_written(runs, room):
+    out, rows = runs[room]
     for r in rows[:3]:
         d = out / f"CLA_as-printed_{r['seed']}"
         assert (d / "trajectory.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -97,7 +98,7 @@ def test_path_metrics_sum_length_and_heading_changes():
 
 
 def test_set_options_become_navigator_params():
-    assert fuzzy_compare.parse_options(["corridor_window_deg=15", "front_sensor=left"]) == {
-        "corridor_window_deg": 15.0, "front_sensor": "left"}
+    assert fuzzy_compare.parse_options(["detour=off", "keep_off_in=8", "front_sensor=left"]) == {
+        "detour": "off", "keep_off_in": 8.0, "front_sensor": "left"}
     with pytest.raises(SystemExit):
-        fuzzy_compare.parse_options(["corridor_window_deg"])
+        fuzzy_compare.parse_options(["detour"])

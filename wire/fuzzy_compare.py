@@ -1,9 +1,11 @@
 """CLA against COA (thesis 5.3.4) on the fuzzy mission, seed by seed (issue 6 acceptance).
 
-`python -m wire.fuzzy_compare` runs MISSION=fuzzy in ROOM=obstacles-tight for seeds 1..10 with
-each defuzzifier through `wire.inproc.run_inprocess`, prints one table and writes the rows and
-the per-method totals as JSON (default /tmp/fuzzy_compare/compare.json; each run's own files
-go in <out>/<method>_<rules>_<seed>/).
+`python -m wire.fuzzy_compare` runs MISSION=fuzzy in ROOM=obstacles (`--room obstacles-tight`:
+the old, narrower layout) for seeds 1..10 with each defuzzifier through
+`wire.inproc.run_inprocess`, prints one table and writes the rows and the per-method totals as
+JSON (default /tmp/fuzzy_compare/compare.json; each run's own files go in
+<out>/<method>_<rules>_<seed>/). E.g. `python -m wire.fuzzy_compare --methods CLA --room
+obstacles-tight --until 150 --out /tmp/fz`.
 
 A run counts as reaching the target when the navigator reported success, the world recorded no
 collision and the robot really ended within `--tolerance` of the target (the navigator stops
@@ -15,8 +17,8 @@ for want of packets).
 
 `--rules consistent` runs 5.3.5's table with each term to its same-centred direction instead of
 the default as printed (passed to the navigator as the run's `fuzzy_rules` option). `--set
-key=value` (repeatable) passes further navigator options the same way, e.g. `--set
-corridor_window_deg=15` runs the slow-down without its corridor narrowing (the navigator before it).
+key=value` (repeatable) passes further navigator options the same way, e.g. `--set detour=off`
+runs the thesis's plain CLA, `--set keep_off_in=0` drops the keep-off bias.
 """
 from __future__ import annotations
 
@@ -42,7 +44,7 @@ def path_metrics(trajectory):
     return length, turning
 
 
-def run_row(method, seed, rules="as-printed", room="obstacles-tight", target=None, until_s=None,
+def run_row(method, seed, rules="as-printed", room="obstacles", target=None, until_s=None,
             out_root=None, tolerance=TOLERANCE_M, options=None):
     """One mission run -> one table row (a dict with COLUMNS)."""
     from wire.inproc import run_inprocess
@@ -93,7 +95,7 @@ def table(rows):
     return "\n".join(lines)
 
 
-def compare(seeds=SEEDS, methods=METHODS, rules=("as-printed",), room="obstacles-tight", target=None,
+def compare(seeds=SEEDS, methods=METHODS, rules=("as-printed",), room="obstacles", target=None,
             until_s=None, out_root=None, workers=2, tolerance=TOLERANCE_M, options=None):
     """All runs (seeds x methods x rules) -> rows, in that order; `workers` processes.
 
@@ -124,14 +126,14 @@ def main(argv=None):
     ap.add_argument("--seeds", default="1-10", help="e.g. 1-10 or 1,2,5")
     ap.add_argument("--methods", default="CLA,COA")
     ap.add_argument("--rules", default="as-printed", help="as-printed, consistent or both, comma-separated")
-    ap.add_argument("--room", default="obstacles-tight")
+    ap.add_argument("--room", default="obstacles")
     ap.add_argument("--target", default=None, help="x,y in metres (default: the room's [target])")
     ap.add_argument("--until", type=float, default=None, help="virtual seconds (default: the mission's 300)")
     ap.add_argument("--out", default="/tmp/fuzzy_compare")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--tolerance", type=float, default=TOLERANCE_M)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="a navigator option for every run, e.g. corridor_window_deg=15")
+                    help="a navigator option for every run, e.g. detour=off")
     a = ap.parse_args(argv)
     if "-" in a.seeds:
         lo, hi = (int(v) for v in a.seeds.split("-"))

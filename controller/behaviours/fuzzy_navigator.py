@@ -16,102 +16,59 @@ CLA selectable (params["defuzz"]); decision log (each pass's readings, set diges
 detour side, wheel velocities) and plots in out_dir/fuzzy/.
 Not modelled: the thesis's development tool (5.3.6).
 
-Policies (each documented; occurrences reported as protocol events, wire "fuzzy"):
-- "waiting-for-sonar": while distance[0..8] are all 0 (no packet yet) the robot stands still.
+Policies (the thesis leaves them open; occurrences are protocol events, wire "fuzzy", each
+reported once when an episode starts):
+- "waiting-for-sonar": distance[0..8] all 0 (no packet yet): the robot stands still.
+- "sonar-stale": no sonar packet for SONAR_STALE_S (params["sonar_stale_s"]): the readings are
+  old, so the robot stands still until packets resume (the board's firmware waits for ever for a
+  silent module). The hook is chained behind the host's bb.on_packet by create_tasks; without
+  it (bench use) the check is off.
 - "no-allowed-direction": the fused set is empty; the robot spins in place towards the least
   disallowed direction (ties: the one nearest the target angle; right if it is 0 or 180).
 - "cla-tie": two largest CLA subsets have equal area; the one nearest straight ahead is taken.
-- "cla-hold" (reported when a hold episode starts; not while a detour is committed): with CLA,
-  the subset containing the previous steering direction is kept while its area is at least
-  CLA_HOLD (params["cla_hold"], 0 = the thesis's plain CLA) times the largest. Plain CLA is
-  purely reactive: with an obstacle between robot and target, each small turn makes the other
-  side's subset the larger one, and the robot dithers into the obstacle (shown by the tests).
-  The hold alone does not commit it to a side of a box straight ahead: the subset it keeps lives
-  in the robot's frame and shrinks as the robot turns away from the target, because the printed
-  table sends a target 45 deg off to the 90 deg set (+-45 -> +-90): turning left round the
-  obstacles room's box puts the target 25-30 deg right, the right-hand subset (the 90 deg set
-  beside the box) outgrows the held one 10:1 and the robot turns back; it swung between 20 and
-  57 deg heading in front of the box's corner for the rest of the run.
-- "detour" (reported when a commitment starts; params["detour"] = "side", the default, or "off"
-  = the hold alone), CLA only: while the way to the target is shut (mu_Disallowed at the target
-  angle DETOUR_LEVEL or more, or less than DETOUR_OPEN_M of free path along the arc towards it,
-  see free_length), the robot keeps to one side of the target: CLA runs on the fused set's half
-  on that side of the target angle only (half_set). The side is chosen when the way shuts: away
-  from the nearer flank (the diagonal and side readings, DETOUR_SIDE_MARGIN_IN nearer than the
-  other's) or else the side CLA's own angle lies on. The commitment ends when the way opens.
-  "detour-edge" (reported when an episode starts): that half is empty (the printed table's
-  desired set lies wholly on the other side: a target 45 deg off desires only 45-135 deg), so
-  the steering is the direction on the committed side nearest the target whose mu_Disallowed is
+- "cla-hold" (CLA; params["cla_hold"], default CLA_HOLD, 0 = off; reported while no detour is
+  committed): the subset containing the previous steering direction is kept while its area is
+  at least CLA_HOLD times the largest, so CLA does not flip between near-equal subsets as the
+  robot turns. Kept next to the detour by measurement: without it obstacles-tight drops from
+  9/10 to 8/10 reached, with a collision (seed 1) and seed 6 dithering by the box until 150 s.
+- "detour" (params["detour"] = "side", the default, or "off": with cla_hold 0 the thesis's
+  plain CLA), CLA only. The hold alone does not commit the robot to a side of a box straight
+  ahead: the printed table's +-45 -> +-90 swap makes the kept subset shrink as it turns away
+  from the target, the other side's outgrows it and the robot swings back in front of the box.
+  So while the way to the target is shut (mu_Disallowed at the target angle DETOUR_LEVEL or
+  more, or less than DETOUR_OPEN_M of free path along the arc towards it) the robot keeps to
+  one side of the target: CLA on the fused set's half on that side (half_set).
+  The side is chosen when the way shuts: away from the nearer flank (diagonal and side readings
+  DETOUR_SIDE_MARGIN_IN apart), else the side CLA's own angle lies on; it ends when the way opens.
+  "detour-edge": that half is empty (a target 45 deg off desires only 45-135 deg), so the
+  steering is the direction on the committed side nearest the target whose mu_Disallowed is
   under DETOUR_LEVEL, the edge of the obstacle's set: the robot follows the obstacle round.
-- "sonar-stale" (reported when an episode starts): no sonar packet for SONAR_STALE_S
-  (params["sonar_stale_s"]); the readings are old, so the robot stands still until packets
-  resume. The hook is chained behind the host's bb.on_packet by create_tasks; without it (bench
-  use) the check is off. The sonar board's firmware waits for ever for a silent module.
-- "keep-off" (reported when an episode starts): a side or diagonal reading under KEEP_OFF_IN
-  (params["keep_off_in"]) adds KEEP_OFF_GAIN deg per inch short to the steering angle, away from
-  it. The fuzzy rules disallow only the obstacle's own direction, so CLA may steer past a bin
-  with it 5 in off the side; the board hears nothing nearer than 6 in and would then stall.
-- Speed, params["slowdown"] = "free" (the default: one law in place of the three layers below,
-  which remain as "path" and "window" for comparison runs): the forward part is
-  BASE_VELOCITY * max(0, cos(angle)) * clip((free - STOP_M) / (GO_M - STOP_M), 0, 1), free =
-  how far the centre may follow the arc towards the steering angle (swept_arc) before the body's
-  strip (+-PATH_HALF_WIDTH_M) meets an obstacle placed by any reading (body + reading from the
-  centre across the +-BEAM_HALF_DEG beam; a front reading CONTACT_IN or less at the rim: the
-  board reports 6-8 in for an obstacle touching it). No creep: with the path blocked the robot
-  turns on the spot (its round body sweeps nothing new), and with the steering under 1 deg it
-  turns away from the side the blocker lies on ("path-blocked", reported when an episode starts).
-  The window's MIN_CREEP is what crept the robot into the obstacles room's box: steering 88 deg
-  with the front and diagonal NEAR, the window's slow was 0.76, so the forward part was raised to
-  1 count/sample while it turned towards the box face; the body closed to 1 cm, an echo fell
-  inside the blanking and the sonar board stalled (echo-wait-stalled). The obstacle beside the
-  path (a gap) or off it (a front reading while CLA steers 33 deg away) slows nothing; one on it
-  stops the robot at STOP_M whatever the fuzzy sets say. The thesis's rules say nothing about
-  speed (5.3.6: a simple simulator only). The turning part is the one below.
-- "window"/"path" speed (the earlier layers): forward part BASE_VELOCITY * max(0, cos(angle)) *
-  (1 - slow), slow = the largest mu_Disallowed within +-SLOW_WINDOW_DEG of the angle (the
-  robot's width), at least MIN_CREEP while positive (a symmetric valley in front of an obstacle
-  cannot stall it short of the point where CLA splits the set). All policies: turning part the
-  wheel speed difference that would turn through the
-  angle in STEER_TIME_S, at most +-MAX_TURN (about 35 deg/s: 15 deg per sonar packet, so the
-  readings keep up with the turn); both summed, clamped to +-MAX_VELOCITY and rounded to whole
-  counts per sample (the HCTL-1100 takes integer velocities). Both rounding to 0 with the angle
-  1 deg or more: the robot turns on the spot at 1 count per sample.
-- "corridor-slowdown" ("window" and "path" only; reported when an episode starts): when
-  mu_Disallowed reaches CORRIDOR_NEAR on both sides of the angle (more than SLOW_WINDOW_DEG and
-  at most CORRIDOR_FLANK_DEG off) and the keep-off bias is at most CORRIDOR_MAX_BIAS_DEG (the robot
-  about centred), the slow-down window narrows to +-CORRIDOR_WINDOW_DEG
-  (params["corridor_window_deg"]; 15 = no narrowing). In a gap the flanking obstacles lie beside
-  the swept path, but the diagonals' output sets (flat to +-22.5 deg, zero only at 0, Fig. 70)
-  reach into the gap's direction: in the obstacles-tight room's 0.6 m gap between box and wall both
-  diagonals read NEAR and the full window held the forward speed at 0 there. One-sided
-  obstacles keep the full window. The thesis's rules say nothing about speed (it ran the
-  navigator in a simple simulator only, 5.3.6). Off centre (a reading under KEEP_OFF_IN on one
-  side, 6-8 in being all the board reports at contact) it keeps the full window and turns away
-  first: narrowing there drove the robot into the box's edge and corner.
-- "path-clear" (reported when an episode starts; params["slowdown"] = "path", or "window" = the
-  slow-down above alone): the front pair's reading (Forward) does not slow the
-  robot when the obstacle it places lies clear of the swept path: at PATH_HALF_WIDTH_M or more
-  from every point of the arc the centre would follow at full speed towards the steering angle
-  (swept_arc: up to PATH_LOOK_M and PATH_SWEEP_DEG of turn), the obstacle being body + reading
-  from the centre anywhere across the +-BEAM_HALF_DEG beam. The Forward NEAR rule's output set
-  (flat +-22.5 deg) plus the +-15 deg window otherwise stop the robot for any steering within
-  37.5 deg of a front reading however far it is from the path: 0.45 m in front of the obstacles
-  room's box the front read 18 in (full NEAR), CLA steered 33 deg off it and the robot spun on
-  the spot for 130 s (seeds 4, 7, 9). Only the front pair is trusted so (PATH_SENSORS): a
-  diagonal or side at a box's oblique face hears its far edge or nothing, and clearing them drove
-  the robot into the box (seed 4). Nothing is cleared while a front, diagonal or side reading is
-  CONTACT_IN or less (the board reports 6-8 in with an obstacle at the rim, which may then lie
-  between two beams). The thesis's rules say nothing about speed.
+- "keep-off": a side or diagonal reading under KEEP_OFF_IN (params["keep_off_in"]) adds
+  KEEP_OFF_GAIN deg per inch short to the steering, away from it. The rules disallow only the
+  obstacle's own direction, so CLA may pass a bin 5 in off the side; the board hears nothing
+  nearer than 6 in and would then stall.
+- Speed (the thesis's rules say nothing about it; 5.3.6 used a simple simulator): forward part
+  BASE_VELOCITY * max(0, cos(angle)) * clip((free - STOP_M) / (GO_M - STOP_M), 0, 1), free = how
+  far the centre may follow the arc towards the steering angle (swept_arc) before the body's
+  strip (+-PATH_HALF_WIDTH_M, params["path_half_width_m"]) meets an obstacle placed by any
+  reading (body + reading from the centre across the +-BEAM_HALF_DEG beam; a front reading
+  CONTACT_IN or less at the rim: the board reports 6-8 in for an obstacle touching it). An
+  obstacle beside the path (a gap) or off it slows nothing; one on it stops the robot at STOP_M
+  whatever the fuzzy sets say. No creep: a forward part kept while the robot turns towards a
+  face closes the body onto it until an echo falls inside the blanking and the board stalls; a
+  turn on the spot sweeps nothing new for the round body. "path-blocked": no forward part with
+  the steering under 1 deg; the robot turns on the spot away from the side the blocker lies on.
+  Turning part: the wheel-speed difference that turns through the angle in STEER_TIME_S, at most
+  +-MAX_TURN (about 35 deg/s, 15 deg per sonar packet, so the readings keep up); the sum is
+  clamped to +-MAX_VELOCITY and rounded to whole counts per sample (the HCTL-1100 takes integer
+  velocities); both wheels 0 with the angle 1 deg or more: turn on the spot at 1 count/sample.
+- "final-approach": within FINAL_APPROACH_M (params["final_approach_m"]) of the target by
+  odometry, a reading farther than the target becomes 255 (nothing heard): it lies beyond the
+  target and cannot block the way. obstacles-tight's target is 0.4 m from two walls; without
+  this every sensor is NEAR there and the robot spins on the spot 0.15 m short of it.
 - Target rules: params["fuzzy_rules"] = "as-printed" (default, 5.3.5's table as printed) |
   "consistent" (each term to the same-centred direction, as 5.3.1's example does) | "example".
-  Against a kinematic fake robot the printed table's +-45 -> +-90 swap keeps the robot off an
-  obstacle placed on the line to the target but never gets it past; "consistent" does
-  (tests/test_fuzzy.py). A run passes it through RunConfig.extra (wire/fuzzy_compare.py does).
-- "final-approach" (reported when an episode starts): within FINAL_APPROACH_M
-  (params["final_approach_m"]) of the target by odometry, a reading farther than the target
-  becomes 255 (nothing heard): it lies beyond the target and cannot block the way to it. The
-  obstacles-tight room's target is 0.4 m from two walls, so without this every sensor is NEAR there
-  and the robot spins on the spot 0.15 m short of it.
+  A run passes it through RunConfig.extra (wire/fuzzy_compare.py does).
 - Arrival: within TARGET_RADIUS_M of the target by odometry; motors stopped, mission_result set.
 """
 from __future__ import annotations
@@ -139,17 +96,11 @@ SAMPLE_S = 0.004096                     # HCTL-1100 sample period with R0FH = 0x
 COUNTER_BITS = 24                       # actual position register R12H-R14H
 
 BASE_VELOCITY = 8        # counts/sample: the listing's obstacle-avoidance base (`8 + left_o`)
-MIN_CREEP = 1            # counts/sample: the least forward part, so a valley never stalls it
 MAX_VELOCITY = 16        # counts/sample, about 0.4 m/s, under the 0.5 m/s of App. 1
 ACCELERATION = 15        # the listing's acceleration argument for its profile moves
 STEER_TIME_S = 1.0
 MAX_TURN = 3             # counts/sample of wheel-speed difference / 2: about 35 deg/s, 15 deg per
                          # sonar packet (0.43 s), so the readings keep up with the turn
-SLOW_WINDOW_DEG = 15.0   # the robot's width: slow by the most disallowed direction this near
-CORRIDOR_WINDOW_DEG = 5.0   # ... or this near when the direction runs between two obstacles
-CORRIDOR_FLANK_DEG = 90.0   # a flank: mu_Disallowed >= CORRIDOR_NEAR within this either side,
-CORRIDOR_NEAR = 0.5         # outside the slow-down window
-CORRIDOR_MAX_BIAS_DEG = 4.0  # ... and the robot about centred: keep-off bias (1 in off) at most
 KEEP_OFF_IN = 10.0       # a side or diagonal reading under this turns the robot away ...
 KEEP_OFF_GAIN = 4.0      # ... by this many degrees per inch short: the board hears nothing
                          # nearer than 6 in (blanking), and a silent module stalls it
@@ -176,19 +127,14 @@ CONTACT_BEARING_DEG = 0.0   # ... placed at the rim only for the front pair, who
 PATH_LOOK_M = 1.0          # how far along the arc to look (NEAR is 0 from 36 in = 0.91 m)
 PATH_SWEEP_DEG = 90.0      # ... and through at most this much turn (the next decisions re-plan)
 PATH_STEP_M = 0.02
-PATH_SENSORS = ("Forward",)  # the readings trusted to place an obstacle off the path: the two
-                             # front transducers; a diagonal or side at a box's oblique face hears
-                             # its far edge or nothing (seed 4: 20 in on the diagonal, 78 in on the
-                             # side, with the box's corner at the rim)
-SLOWDOWN_POLICIES = ("free", "path", "window")
-STOP_M = 0.12              # "free" speed law: no forward part with this little free path ...
+STOP_M = 0.12              # the speed law: no forward part with this little free path ...
 GO_M = 0.45                # ... full forward part from this much (ramp between)
 DETOUR_POLICIES = ("side", "off")
 DETOUR_LEVEL = 0.5         # the way to the target is shut: mu_Disallowed at it this high, ...
 DETOUR_OPEN_M = GO_M       # ... or less free path than this along the arc towards it
 DETOUR_SIDE_MARGIN_IN = 2.0  # a flank this much nearer than the other picks the detour's side
-FINAL_APPROACH_M = 0.40  # this near the target, readings beyond it are dropped: the room's target
-                         # sits 0.4 m from two walls, which NEAR everywhere at 10 in
+FINAL_APPROACH_M = 0.40  # this near the target, readings beyond it are dropped: obstacles-tight's
+                         # target sits 0.4 m from two walls, NEAR everywhere at 10 in
 FAR_IN = 255.0           # what a dropped reading becomes: the board's "nothing heard"
 PLOT_EVERY = 40          # decisions between plots (2 s at PERIOD_MS)
 MAX_PLOTS = 50
@@ -239,17 +185,12 @@ def target_angle(pose, target):
     return float(fuzzy.wrap180(heading - bearing))
 
 
-def wheel_velocities(steer_deg, slow=0.0, base=BASE_VELOCITY, steer_time_s=STEER_TIME_S,
-                     max_velocity=MAX_VELOCITY, max_turn=MAX_TURN, creep=MIN_CREEP):
-    """(left, right) signed counts per sample that steer towards steer_deg (positive = right).
-
-    `slow` in 0..1 (how disallowed the steering direction is) takes that fraction off the
-    forward part, which stays at least `creep` while it is positive.
-    """
+def wheel_velocities(steer_deg, speed=1.0, base=BASE_VELOCITY, steer_time_s=STEER_TIME_S,
+                     max_velocity=MAX_VELOCITY, max_turn=MAX_TURN):
+    """(left, right) signed counts per sample that steer towards steer_deg (positive = right),
+    the forward part base * max(0, cos(steer)) times `speed` (0..1, see speed_factor)."""
     theta = math.radians(steer_deg)
-    forward = base * max(0.0, math.cos(theta)) * (1.0 - slow)
-    if forward > 1e-9:                      # cos(90 deg) is 6e-17, not 0
-        forward = max(forward, creep)
+    forward = base * max(0.0, math.cos(theta)) * speed
     wheel_in_s = (theta / steer_time_s) * TRACK_IN / 2.0     # right turn: left wheel faster
     turn = max(-max_turn, min(max_turn, wheel_in_s / IN_PER_COUNT * SAMPLE_S))
     clamp = lambda v: max(-max_velocity, min(max_velocity, v))
@@ -264,30 +205,9 @@ def motor_command(velocity):
     return (abs(velocity), REVERSE if velocity < 0 else FORWARD)
 
 
-def flanked(disallowed, steer_deg, window=SLOW_WINDOW_DEG, flank=CORRIDOR_FLANK_DEG,
-            level=CORRIDOR_NEAR):
-    """Whether steer_deg runs between two obstacles: mu_Disallowed >= level on both sides of it,
-    more than `window` and at most `flank` degrees off."""
-    off = fuzzy.wrap180(fuzzy.DIRECTIONS - steer_deg)
-    left = disallowed[(off < -window) & (off >= -flank)]
-    right = disallowed[(off > window) & (off <= flank)]
-    return bool(left.size and right.size and min(left.max(), right.max()) >= level)
-
-
-def slowdown(disallowed, steer_deg, window=SLOW_WINDOW_DEG, corridor=CORRIDOR_WINDOW_DEG,
-             bias=0.0):
-    """(slow, narrowed): the largest mu_Disallowed within +-window of steer_deg (the robot's
-    swept path), or within +-corridor when obstacles flank the direction on both sides and the
-    keep-off bias (deg) says the robot is about centred between them."""
-    narrowed = (corridor < window and abs(bias) <= CORRIDOR_MAX_BIAS_DEG
-                and flanked(disallowed, steer_deg, window))
-    near = fuzzy._offset(fuzzy.DIRECTIONS, steer_deg) <= (corridor if narrowed else window)
-    return float(disallowed[near].max()), narrowed
-
-
 def swept_arc(steer_deg, length_m=PATH_LOOK_M, sweep_deg=PATH_SWEEP_DEG, step_m=PATH_STEP_M):
     """Centre positions (N, 2; x ahead, y left, metres) along the arc the robot would follow at
-    full forward speed towards steer_deg (the wheel velocities with slow = 0); empty when that
+    full forward speed towards steer_deg (the wheel velocities with speed 1); empty when that
     has no forward part (a turn on the spot sweeps nothing new for a round body)."""
     left, right = wheel_velocities(steer_deg)
     v = (left + right) / 2.0
@@ -302,53 +222,16 @@ def swept_arc(steer_deg, length_m=PATH_LOOK_M, sweep_deg=PATH_SWEEP_DEG, step_m=
     return np.stack([s, np.zeros_like(s)], axis=1)
 
 
-def obstacle_points(name, reading_in, beam=BEAM_HALF_DEG, body=BODY_RADIUS_M, contact_in=None):
+def obstacle_points(name, reading_in, beam=BEAM_HALF_DEG, body=BODY_RADIUS_M,
+                    contact_in=CONTACT_IN):
     """Where the obstacle behind one reading may lie (x ahead, y left, metres from the centre):
     body + reading from the centre, anywhere across the beam; at the rim (body) when the reading
     is contact_in or less (the board reports 6-8 in for an obstacle touching the rim)."""
     bearing = SENSOR_BEARING_DEG[name]
     spread = np.radians(-(bearing + np.linspace(-beam, beam, BEAM_SAMPLES)))   # thesis: + = right
-    touching = (contact_in is not None and reading_in <= contact_in
-                and abs(bearing) <= CONTACT_BEARING_DEG)
+    touching = reading_in <= contact_in and abs(bearing) <= CONTACT_BEARING_DEG
     r = body if touching else reading_in * M_PER_IN + body
     return np.stack([r * np.cos(spread), r * np.sin(spread)], axis=1)
-
-
-def path_blockers(readings, strengths, steer_deg, half_width=PATH_HALF_WIDTH_M,
-                  beam=BEAM_HALF_DEG, body=BODY_RADIUS_M):
-    """{sensor: NEAR strength} of the readings whose obstacle may lie in the body's swept path:
-    less than half_width from the arc the centre would follow (see swept_arc, obstacle_points)."""
-    arc = swept_arc(steer_deg)
-    out = {}
-    if not len(arc):
-        return out
-    for name, mu in strengths.items():
-        if mu <= 0.0:
-            continue
-        pts = obstacle_points(name, readings[name], beam, body)
-        gap = np.linalg.norm(pts[:, None, :] - arc[None, :, :], axis=2).min()
-        if gap < half_width - 1e-9:
-            out[name] = mu
-    return out
-
-
-def path_clear(readings, strengths, steer_deg, contact_in=CONTACT_IN, sensors=PATH_SENSORS,
-               **geometry):
-    """The NEAR sensors (of `sensors`) whose obstacle lies clear of the swept arc (not
-    path_blockers): the forward speed need not wait for them. None while a front, diagonal or side
-    reading is contact_in or less: an obstacle may then touch the rim where no beam places it
-    (seen: a box face 3 mm off the rim between the front and diagonal beams, the diagonal
-    reading 8 in), and only the slow-down window's full reading is left to stop the robot."""
-    if any(readings[k] <= contact_in for k, b in SENSOR_BEARING_DEG.items() if abs(b) <= 90.0):
-        return set()
-    blockers = path_blockers(readings, strengths, steer_deg, **geometry)
-    return {k for k, mu in strengths.items()
-            if k in sensors and mu > 0.0 and k not in blockers and readings[k] > contact_in}
-
-
-def path_slowdown(readings, strengths, steer_deg, **geometry):
-    """The largest NEAR strength of an obstacle in the swept path (0 when the path is clear)."""
-    return max(path_blockers(readings, strengths, steer_deg, **geometry).values(), default=0.0)
 
 
 def free_length(readings, steer_deg, half_width=PATH_HALF_WIDTH_M, look_m=PATH_LOOK_M,
@@ -380,7 +263,7 @@ def free_length(readings, steer_deg, half_width=PATH_HALF_WIDTH_M, look_m=PATH_L
 
 
 def speed_factor(free_m, stop=STOP_M, go=GO_M):
-    """The "free" speed law: the fraction of the forward part kept with free_m of free path."""
+    """The speed law: the fraction of the forward part kept with free_m of free path."""
     return min(1.0, max(0.0, (free_m - stop) / (go - stop)))
 
 
@@ -471,13 +354,6 @@ class FuzzyNavigator:
         self.keep_off = float(params.get("keep_off_in", KEEP_OFF_IN))
         self.last_packet_ns = None
         self.stale_ns = int(float(params.get("sonar_stale_s", SONAR_STALE_S)) * 1e9)
-        self.slow_window = float(params.get("slow_window_deg", SLOW_WINDOW_DEG))
-        self.corridor_window = float(params.get("corridor_window_deg", CORRIDOR_WINDOW_DEG))
-        self.in_corridor = False
-        self.slowdown = str(params.get("slowdown") or "free")
-        if self.slowdown not in SLOWDOWN_POLICIES:
-            raise ValueError(f"slowdown={self.slowdown!r}: not one of {SLOWDOWN_POLICIES}")
-        self.path_clear = False
         self.blocked = False
         self.detour = str(params.get("detour") or "side")
         if self.detour not in DETOUR_POLICIES:
@@ -553,41 +429,24 @@ class FuzzyNavigator:
                 self.protocol("keep-off", bias=round(bias, 3))
             self.keeping_off = bool(bias)
             steer = float(fuzzy.wrap180(steer + bias))
-            left, right = self.forward_slowdown(d, readings, steer, bias)
+            left, right = self.forward_speed(readings, steer)
         if "cla-tie" in d.flags and self.side is None:
             self.protocol("cla-tie", chosen=steer)
         self.goal = (pose[2] - steer) % 360.0       # steering is clockwise, room angles are not
         self.drive(left, right)
         self.record(d, pose, steer, (left, right))
 
-    def forward_slowdown(self, d, readings, steer, bias):
-        """The wheel velocities towards steer, the forward part by the params["slowdown"] policy."""
-        if self.slowdown == "free":
-            free, side = free_length(readings, steer, self.path_half_width)
-            factor = speed_factor(free)
-            left, right = wheel_velocities(steer, 1.0 - factor, creep=0.0)
-            blocked = left == right == 0
-            if blocked:                 # straight at a blocker: turn away from it on the spot
-                left, right = (-1, 1) if side > 0 else (1, -1)
-                if not self.blocked:
-                    self.protocol("path-blocked", steer=round(steer, 3), free_m=round(free, 3))
-            self.blocked = blocked
-            return left, right
-        disallowed = d.disallowed
-        if self.slowdown == "path":
-            clear = path_clear(readings, d.obstacle_strengths, steer,
-                               half_width=self.path_half_width)
-            if clear and not self.path_clear:
-                self.protocol("path-clear", steer=round(steer, 3), sensors=sorted(clear))
-            self.path_clear = bool(clear)
-            if clear:
-                kept = {k: (FAR_IN if k in clear else v) for k, v in readings.items()}
-                disallowed = fuzzy.disallowed_direction(kept, self.shapes)[0]
-        slow, narrowed = slowdown(disallowed, steer, self.slow_window, self.corridor_window, bias)
-        if narrowed and not self.in_corridor:
-            self.protocol("corridor-slowdown", steer=round(steer, 3), slow=round(slow, 3))
-        self.in_corridor = narrowed
-        return wheel_velocities(steer, slow)
+    def forward_speed(self, readings, steer):
+        """The wheel velocities towards steer, the forward part by the free path along its arc."""
+        free, side = free_length(readings, steer, self.path_half_width)
+        left, right = wheel_velocities(steer, speed_factor(free))
+        blocked = left == right == 0
+        if blocked:                     # straight at a blocker: turn away from it on the spot
+            left, right = (-1, 1) if side > 0 else (1, -1)
+            if not self.blocked:
+                self.protocol("path-blocked", steer=round(steer, 3), free_m=round(free, 3))
+        self.blocked = blocked
+        return left, right
 
     def detour_steer(self, d, readings, steer):
         """params["detour"] = "side": keep to one side of the target while the way to it is shut."""

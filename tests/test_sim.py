@@ -171,7 +171,8 @@ def test_ctrl_c_stops_every_process(tmp_path):
 
 
 @pytest.mark.parametrize("args,words", [(["ROOM=nowhere"], "ROOM"), (["SEED=abc"], "SEED"),
-                                        (["COLOUR=red"], "COLOUR"), (["MISSION=fly"], "MISSION")])
+                                        (["COLOUR=red"], "COLOUR"), (["MISSION=fly"], "MISSION"),
+                                        (["MISSION=fuzzy", "ROOM=empty"], "TARGET")])
 def test_bad_input_exits_2_with_one_line(args, words):
     r = sim(*args, timeout=60)
     assert r.returncode == 2

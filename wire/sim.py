@@ -185,6 +185,10 @@ def main(argv=None) -> int:
     except (BadInput, ConfigError, RoomError) as exc:
         print(f"sim: {exc}", file=sys.stderr)
         return 2
+    if cfg.mission == "fuzzy" and cfg.target is None and room.target is None:
+        print(f"sim: TARGET: not given, and ROOM={cfg.room} has no [target] (MISSION=fuzzy needs one: "
+              f"TARGET=x,y in metres, or a room with a target, e.g. ROOM=obstacles)", file=sys.stderr)
+        return 2
     if cfg.mission == "navigate" and cfg.map_path is None:
         cfg.map_path = latest_map()
         if cfg.map_path is None:

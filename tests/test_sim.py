@@ -178,3 +178,20 @@ def test_bad_input_exits_2_with_one_line(args, words):
     assert r.returncode == 2
     assert len(r.stderr.strip().splitlines()) == 1 and words in r.stderr
     assert "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("args,words", [
+    (["START=9,9,0"], "outside the room"),                              # beyond thesis-fig81's walls
+    (["ROOM=obstacles", "START=2.1,1.25,0"], "obstacle[0]"),            # on the cardboard box
+    (["MISSION=navigate", "MAP={bad}"], "node count"),
+    (["MISSION=navigate", "MAP={good}", "DEST=6"], "DEST=6"),           # six nodes: 0..5
+])
+def test_inputs_unusable_in_the_room_exit_2_before_anything_starts(tmp_path, args, words):
+    from controller.mapfile import Node, location_map_bytes
+    (tmp_path / "bad.map").write_bytes(b"garbage\n")
+    (tmp_path / "good.map").write_bytes(location_map_bytes(6, [Node(0, 1, 50, 5, 45)] * 6))
+    args = [a.format(bad=tmp_path / "bad.map", good=tmp_path / "good.map") for a in args]
+    r = sim(*args, f"OUT={tmp_path / 'run'}", timeout=60)
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and words in r.stderr, r.stderr
+    assert not (tmp_path / "run").exists()                             # nothing started

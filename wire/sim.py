@@ -172,6 +172,27 @@ class Launcher:
         return stats, events
 
 
+def input_problem(cfg, room) -> str | None:
+    """What makes these variables unusable in this room, found before anything starts."""
+    from controller.mapfile import read_location_map
+    from world.room import pose_problem
+    if cfg.start:
+        problem = pose_problem(room, cfg.start[0], cfg.start[1])
+        if problem:
+            return f"START={','.join(f'{v:g}' for v in cfg.start)}: {problem} of ROOM={cfg.room}"
+    if cfg.mission == "fuzzy" and cfg.target is None and room.target is None:
+        return (f"TARGET: not given, and ROOM={cfg.room} has no [target] (MISSION=fuzzy needs one: "
+                f"TARGET=x,y in metres, or a room with a target, e.g. ROOM=obstacles)")
+    if cfg.mission == "navigate":
+        try:
+            nodes = read_location_map(cfg.map_path)
+        except (OSError, ValueError) as exc:
+            return f"MAP={cfg.map_path}: {exc}"
+        if not 0 <= cfg.dest < len(nodes):
+            return f"DEST={cfg.dest}: the map has nodes 0..{len(nodes) - 1} (DEST is 0-based, as current_node)"
+    return None
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in ("-h", "--help"):
@@ -185,15 +206,15 @@ def main(argv=None) -> int:
     except (BadInput, ConfigError, RoomError) as exc:
         print(f"sim: {exc}", file=sys.stderr)
         return 2
-    if cfg.mission == "fuzzy" and cfg.target is None and room.target is None:
-        print(f"sim: TARGET: not given, and ROOM={cfg.room} has no [target] (MISSION=fuzzy needs one: "
-              f"TARGET=x,y in metres, or a room with a target, e.g. ROOM=obstacles)", file=sys.stderr)
-        return 2
     if cfg.mission == "navigate" and cfg.map_path is None:
         cfg.map_path = latest_map()
         if cfg.map_path is None:
             print("sim: MAP: not given, and no earlier map run under runs/ has a location.map", file=sys.stderr)
             return 2
+    problem = input_problem(cfg, room)
+    if problem:
+        print(f"sim: {problem}", file=sys.stderr)
+        return 2
     out = Path(cfg.out_dir) if cfg.out_dir else default_out(cfg.mission)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -281,15 +281,37 @@ class _Parser:
         return self.point(t["position"], "target.position")
 
     def check_start(self, room: Room) -> None:
-        """The robot must start clear of every wall and obstacle."""
-        x, y, _ = room.start
-        for w in room.segments():
-            if _point_segment_distance((x, y), w.a, w.b) < ROBOT_RADIUS_M:
-                self.fail("robot.start", f"the robot (radius {ROBOT_RADIUS_M} m) at ({x:.3f}, {y:.3f}) "
-                                         f"overlaps {w.source}")
-        for ob in room.obstacles:
-            if ob.shape == "circle" and math.dist((x, y), ob.centre) < ob.radius + ROBOT_RADIUS_M:
-                self.fail("robot.start", f"the robot at ({x:.3f}, {y:.3f}) overlaps {ob.source}")
+        problem = pose_problem(room, room.start[0], room.start[1])
+        if problem:
+            self.fail("robot.start", problem)
+
+
+def pose_problem(room: Room, x: float, y: float) -> str | None:
+    """Why the robot (radius ROBOT_RADIUS_M) cannot stand at (x, y), or None: it overlaps a wall
+    or an obstacle, stands inside a box, or is outside every closed wall."""
+    at = f"the robot (radius {ROBOT_RADIUS_M} m) at ({x:.3f}, {y:.3f})"
+    for w in room.segments():
+        if _point_segment_distance((x, y), w.a, w.b) < ROBOT_RADIUS_M:
+            return f"{at} overlaps {w.source}"
+    for ob in room.obstacles:
+        if ob.shape == "circle" and math.dist((x, y), ob.centre) < ob.radius + ROBOT_RADIUS_M:
+            return f"{at} overlaps {ob.source}"
+        if ob.shape == "box" and _inside((x, y), ob.corners()):
+            return f"{at} is inside {ob.source}"
+    rings = [p["points"] for p in room.polylines if p["closed"] and len(p["points"]) > 2]
+    if rings and not any(_inside((x, y), ring) for ring in rings):
+        return f"{at} is outside the room's closed walls"
+    return None
+
+
+def _inside(p, ring) -> bool:
+    """Even-odd rule: is point p inside the polygon ring?"""
+    x, y = p
+    inside = False
+    for (ax, ay), (bx, by) in zip(ring, ring[1:] + ring[:1]):
+        if (ay > y) != (by > y) and x < ax + (y - ay) * (bx - ax) / (by - ay):
+            inside = not inside
+    return inside
 
 
 def _point_segment_distance(p, a, b) -> float:

@@ -238,7 +238,7 @@ def wanders():
 
 def test_wander_among_obstacles_ten_minutes_without_a_collision(wanders):
     """`obstacles` (Fig. 75's room as rebuilt: every passage wider than the avoidance's reach,
-    or closed). Measured, seeds 1-4: 0 collisions, 87-97 m travelled, the box in the middle
+    or closed). Measured, seeds 1-6: 0 collisions, 87-97 m travelled, the box in the middle
     passed within 0.11 m."""
     for seed in (1, 2):
         s = wanders[("obstacles", seed)]

@@ -65,9 +65,11 @@ def test_inches_are_converted(tmp_path):
     (("units = \"m\"", "units = \"cm\""), "units", "must be"),
     (("[1.0, 1.0, 0.0]", "[1.0, 1.0]"), "robot.start", "must be [x, y, heading_deg]"),
     (("[1.0, 1.0, 0.0]", "[0.05, 1.0, 0.0]"), "robot.start", "overlaps wall[0]"),
-    (("[1.0, 1.0, 0.0]", "[4.0, 1.0, 0.0]"), "robot.start", "outside the room's closed walls"),
+    (("[1.0, 1.0, 0.0]", "[4.0, 1.0, 0.0]"), "robot.start", "is not on the floor"),
     (("[[wall]]", "[[obstacle]]\nshape = \"box\"\ncentre = [1, 1]\nsize = [0.8, 0.8]\n[[wall]]"),
      "robot.start", "inside obstacle[0]"),
+    (("[[wall]]", "[[wall]]\npoints = [[0.8, 0.8], [1.2, 0.8], [1.2, 1.2], [0.8, 1.2]]\nclosed = true\n[[wall]]"),
+     "robot.start", "is not on the floor"),                            # inside a closed pillar
     (("[[0, 0], [3, 0]", "[[0, 0], [0, 0]"), "wall[0].points[1]", "zero-length"),
     (("closed = true", "closed = true\ncolour = 1"), "wall[0].colour", "unknown key"),
     (("[[wall]]", "[[obstacle]]\nshape = \"star\"\ncentre = [2, 1]\n[[wall]]"), "obstacle[0].shape",

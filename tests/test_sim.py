@@ -181,7 +181,7 @@ def test_bad_input_exits_2_with_one_line(args, words):
 
 
 @pytest.mark.parametrize("args,words", [
-    (["START=9,9,0"], "outside the room"),                              # beyond thesis-fig81's walls
+    (["START=9,9,0"], "not on the floor"),                              # beyond thesis-fig81's walls
     (["ROOM=obstacles", "START=2.1,1.25,0"], "obstacle[0]"),            # on the cardboard box
     (["MISSION=navigate", "MAP={bad}"], "node count"),
     (["MISSION=navigate", "MAP={good}", "DEST=6"], "DEST=6"),           # six nodes: 0..5

@@ -179,7 +179,7 @@ def input_problem(cfg, room) -> str | None:
     if cfg.start:
         problem = pose_problem(room, cfg.start[0], cfg.start[1])
         if problem:
-            return f"START={','.join(f'{v:g}' for v in cfg.start)}: {problem} of ROOM={cfg.room}"
+            return f"START={','.join(f'{v:g}' for v in cfg.start)} in ROOM={cfg.room}: {problem}"
     if cfg.mission == "fuzzy" and cfg.target is None and room.target is None:
         return (f"TARGET: not given, and ROOM={cfg.room} has no [target] (MISSION=fuzzy needs one: "
                 f"TARGET=x,y in metres, or a room with a target, e.g. ROOM=obstacles)")

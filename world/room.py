@@ -299,9 +299,15 @@ def pose_problem(room: Room, x: float, y: float) -> str | None:
         if ob.shape == "box" and _inside((x, y), ob.corners()):
             return f"{at} is inside {ob.source}"
     rings = [p["points"] for p in room.polylines if p["closed"] and len(p["points"]) > 2]
-    if rings and not any(_inside((x, y), ring) for ring in rings):
-        return f"{at} is outside the room's closed walls"
+    bounded = any(_bbox(r) == tuple(room.bounds) for r in rings)     # a closed outer wall
+    if sum(_inside((x, y), r) for r in rings) % 2 != bounded:        # pillars inside it: even-odd
+        return f"{at} is not on the floor (outside the room's walls or inside a closed wall)"
     return None
+
+
+def _bbox(ring) -> tuple[float, float, float, float]:
+    xs, ys = [p[0] for p in ring], [p[1] for p in ring]
+    return min(xs), min(ys), max(xs), max(ys)
 
 
 def _inside(p, ring) -> bool:

@@ -252,3 +252,36 @@ def test_a_stuck_adc_line_and_crosstalk_reach_the_controller(tmp_path):
                    'id = "x"\nwire = "sonar-echo"\nkind = "crosstalk"\nrate = 0.5')
     assert row(x, "x")["count"] > 10
     assert all(e["from_transducer"] != e["transducer"] for e in fault_events(x, "x"))
+
+
+# ---- the shipped examples (wire/fault_examples/, FAULTS=<name>)
+
+def example_run(tmp_path, name, mission="wander", room="empty", until=14):
+    cfg = from_variables({"FAULTS": name})
+    s = run_inprocess(mission, room, seed=1, until_s=until, out_dir=tmp_path / name, faults=cfg.faults)
+    assert s["faults"] and all(r["fired"] for r in s["faults"]), s["faults"]
+    return s
+
+
+def test_the_shipped_examples_are_found_by_name_and_each_fires(tmp_path):
+    from wire.faults import examples
+    assert examples() == ["cut-ale", "dead-sonar-board", "missing-echoes", "noisy-line", "stuck-bus-bit"]
+    clean = run_inprocess("wander", "empty", seed=1, until_s=14)
+    rejected = lambda s: sum(1 for e in s["events"] if e.get("kind") == "packet-rejected")
+    whats = lambda s: {e.get("what") for e in s["events"]}
+
+    noisy = example_run(tmp_path, "noisy-line")
+    assert rejected(noisy) > rejected(clean)
+    assert "write-no-address" in whats(example_run(tmp_path, "cut-ale"))
+    assert example_run(tmp_path, "stuck-bus-bit")["trajectory"] != clean["trajectory"]
+    dead = example_run(tmp_path, "dead-sonar-board")
+    rows = (tmp_path / "dead-sonar-board" / "sonar.csv").read_text().splitlines()[1:]
+    assert rows and max(float(r.split(",")[0]) for r in rows) < 10.2       # nothing parsed after 10 s
+    assert dead["sonar"]["packets_accepted"] < clean["sonar"]["packets_accepted"]
+    deaf = example_run(tmp_path, "missing-echoes", until=60)
+    assert "echo-wait-stalled" in whats(deaf)
+
+
+def test_an_unknown_fault_name_lists_the_shipped_examples():
+    with pytest.raises(ConfigError, match=r"no such file, nor a shipped example \(cut-ale, "):
+        from_variables({"FAULTS": "cosmic-rays"})

@@ -134,9 +134,9 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
             raise ConfigError(f"DEFUZZ={v['DEFUZZ']!r}: must be MOM, COA or CLA")
         cfg.defuzz = v["DEFUZZ"].upper()
     if v.get("FAULTS"):
-        from wire.faults import load_faults
+        from wire.faults import fault_path, load_faults
         load_faults(v["FAULTS"])                  # every mistake in the file, reported now
-        cfg.faults = str(Path(v["FAULTS"]).resolve())
+        cfg.faults = str(fault_path(v["FAULTS"]).resolve())
     if v.get("OUT"):
         cfg.out_dir = v["OUT"]
     if v.get("BUSLOG"):

@@ -125,10 +125,27 @@ def _check(where: str, f: dict) -> Fault:
     return Fault(**f)
 
 
+EXAMPLES = Path(__file__).with_name("fault_examples")     # shipped fault files, by name
+
+
+def examples() -> list[str]:
+    return sorted(p.stem for p in EXAMPLES.glob("*.toml"))
+
+
+def fault_path(name_or_path: str | Path) -> Path:
+    """A fault file's path: the file itself, or a shipped example by name (FAULTS=noisy-line)."""
+    p = Path(name_or_path)
+    if p.is_file():
+        return p
+    shipped = EXAMPLES / f"{name_or_path}.toml"
+    if shipped.is_file():
+        return shipped
+    raise ConfigError(f"FAULTS={str(name_or_path)!r}: no such file, nor a shipped example "
+                      f"({', '.join(examples())})")
+
+
 def load_faults(path: str | Path) -> list[Fault]:
-    p = Path(path)
-    if not p.is_file():
-        raise ConfigError(f"FAULTS={str(path)!r}: no such file")
+    p = fault_path(path)
     try:
         doc = tomllib.loads(p.read_text())
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:

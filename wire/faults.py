@@ -212,9 +212,10 @@ class FaultSet:
             self.events({"kind": "fault", "id": f.id, "wire": f.wire, "what": f.kind, **evidence})
 
     def counts(self) -> dict[str, dict]:
-        """{id: {"count", "first_t"}} of the faults this host injects (for the summary)."""
+        """{id: {"count", "first_t"}} of the faults that fired in this host (for the summary,
+        which lists every fault of the file, so each host need not name those it never injects)."""
         return {lf.fault.id: {"count": lf.count, "first_t": lf.first_t}
-                for lfs in self.live.values() for lf in lfs}
+                for lfs in self.live.values() for lf in lfs if lf.count}
 
 
 def data_faults(fs: FaultSet, wire: str, value: int, t_ns: int, **evidence) -> int:

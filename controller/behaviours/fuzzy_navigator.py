@@ -291,7 +291,7 @@ def way_shut(d, readings, half_width=PATH_HALF_WIDTH_M, level=DETOUR_LEVEL, open
     """Whether the way to the target is shut: mu_Disallowed at the target angle `level` or
     more, or (target ahead of the axle) less than open_m of free path along the arc to it."""
     ta = d.target_angle
-    if float(d.disallowed[fuzzy._offset(fuzzy.DIRECTIONS, ta).argmin()]) >= level:
+    if float(d.disallowed[np.abs(fuzzy.wrap180(fuzzy.DIRECTIONS - ta)).argmin()]) >= level:
         return True
     return abs(ta) < 90.0 and free_length(readings, ta, half_width)[0] < open_m
 

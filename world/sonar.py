@@ -346,10 +346,8 @@ class SonarAcoustics:
             return []
         kp = np.repeat(np.arange(len(pt)), nw)
         wf = np.tile(np.arange(nw), len(pt))
-        it, ift = self._mirror_faces(pt[kp], ft[kp], wf)
-        ir, ifr = self._mirror_faces(pr[kp], fr[kp], wf)
-        dt = ((pt[kp] - self.a[wf]) * self.n[wf]).sum(-1)
-        dr = ((pr[kp] - self.a[wf]) * self.n[wf]).sum(-1)
+        it, ift, dt = self._mirror_faces(pt[kp], ft[kp], wf)
+        ir, ifr, dr = self._mirror_faces(pr[kp], fr[kp], wf)
         out = []
         for img_t, img_r in ((True, False), (False, True), (True, True)):
             ps, fs = (it, ift) if img_t else (pt[kp], ft[kp])
@@ -357,26 +355,24 @@ class SonarAcoustics:
             kk, ci, p, path, level = self._cylinder_core(ps, fs, pq, fq)
             w = wf[kk]
             front = ((self.cc[ci] - self.a[w]) * self.n[w]).sum(-1)
-            ok = np.ones(len(kk), dtype=bool)
-            t0, r0 = pt[kp[kk]], pr[kp[kk]]
-            legs = []
-            if img_t:
-                q, good = self._crossing_faces(it[kk], p, w)
-                ok &= good & (dt[kk] * front > 0)
-                legs += [(t0, q), (q, p)]
-            else:
-                legs.append((t0, p))
-            if img_r:
-                q, good = self._crossing_faces(ir[kk], p, w)
-                ok &= good & (dr[kk] * front > 0)
-                legs += [(p, q), (q, r0)]
-            else:
-                legs.append((p, r0))
+            tx, ok_t = self._legs_to(pt[kp[kk]], it[kk], dt[kk], p, w, front, img_t)
+            rx, ok_r = self._legs_to(pr[kp[kk]], ir[kk], dr[kk], p, w, front, img_r)
+            ok = ok_t & ok_r
+            legs = tx + [(b, a) for a, b in reversed(rx)]            # ... -> circle -> receiver
             level = level + self.refl[w] * (int(img_t) + int(img_r))
             idx = np.nonzero(ok)[0]
             if len(idx):
                 out.append((slot[kp[kk[idx]]], path[idx], level[idx], [(a[idx], b[idx]) for a, b in legs]))
         return out
+
+    def _legs_to(self, end, img, dist, p, w, front, mirrored):
+        """The legs from a transducer at `end` to the circle's echo point p, straight or (mirrored)
+        through face w, where the transducer's image img lies; ok where the path is real: the
+        crossing inside the face, transducer and circle on the same side of it (dist, front)."""
+        if not mirrored:
+            return [(end, p)], np.ones(len(p), dtype=bool)
+        q, good = self._crossing_faces(img, p, w)
+        return [(end, q), (q, p)], good & (dist * front > 0)
 
     def _crossing_faces(self, src, dst, w):
         """Where the legs src -> dst (image side -> real side) cross faces w (one per leg); ok where
@@ -392,10 +388,11 @@ class SonarAcoustics:
         return src + t[:, None] * d, ok & (t > 0) & (t < 1) & (u >= 0) & (u <= 1)
 
     def _mirror_faces(self, p, f, w):
-        """Images of positions p and facings f (S, 2) in the lines of faces w (S,)."""
+        """Images of positions p and facings f (S, 2) in the lines of faces w (S,), and p's signed
+        distances from those lines."""
         n = self.n[w]
         dist = ((p - self.a[w]) * n).sum(-1)
-        return p - 2 * dist[:, None] * n, f - 2 * (f * n).sum(-1)[:, None] * n
+        return p - 2 * dist[:, None] * n, f - 2 * (f * n).sum(-1)[:, None] * n, dist
 
     def _wall_wall_cylinders(self, pt, ft, pr, fr, slot):
         """A circle seen through two faces' mirrors (order-3 multipath): transmitter -> face 1 ->
@@ -411,10 +408,10 @@ class SonarAcoustics:
         sel = w1 != w2
         w1, w2 = np.tile(w1[sel], k), np.tile(w2[sel], k)
         kp = np.repeat(np.arange(k), int(sel.sum()))
-        it1, ift1 = self._mirror_faces(pt[kp], ft[kp], w1)
-        ir1, ifr1 = self._mirror_faces(pr[kp], fr[kp], w1)
-        it2, ift2 = self._mirror_faces(it1, ift1, w2)
-        ir2, ifr2 = self._mirror_faces(ir1, ifr1, w2)
+        it1, ift1, _ = self._mirror_faces(pt[kp], ft[kp], w1)
+        ir1, ifr1, _ = self._mirror_faces(pr[kp], fr[kp], w1)
+        it2, ift2, _ = self._mirror_faces(it1, ift1, w2)
+        ir2, ifr2, _ = self._mirror_faces(ir1, ifr1, w2)
         kk, ci, p, path, level = self._cylinder_core(it2, ift2, ir2, ifr2)
         f1, f2 = w1[kk], w2[kk]
         ok = ((self.cc[ci] - self.a[f2]) * self.n[f2]).sum(-1) * ((it1[kk] - self.a[f2]) * self.n[f2]).sum(-1) > 0

@@ -119,10 +119,10 @@ class WorldHost:
         """Echo faults, each reading drawn once per fault: what each receiver hears instead."""
         out = [list(e) for e in echoes]
         for lf in live:
-            act = getattr(self, "_" + lf.fault.kind.replace("-", "_"))
+            act = self.ECHO_FAULTS[lf.fault.kind]
             for k, transducer in enumerate(indices):
                 if self.faults.hit(lf):
-                    out[k] = act(lf, k, transducer, indices, echoes, out[k])
+                    out[k] = act(self, lf, k, transducer, indices, echoes, out[k])
         return out
 
     def _no_echo(self, lf, k, transducer, indices, echoes, heard) -> list[int]:
@@ -144,6 +144,8 @@ class WorldHost:
         r = lf.fault.range_m or float(lf.rng.uniform(0.15, 1.5))
         self.faults.fired(lf, self.clock.now, transducer=transducer, range_m=round(r, 3))
         return sorted(heard + [int(2.0 * r / self.world.acoustics.c * 1e9)])
+
+    ECHO_FAULTS = {"no-echo": _no_echo, "crosstalk": _crosstalk, "ghost": _ghost}
 
     def sonar_due(self, t1: int) -> bool:
         """Does the sonar board have an event before t1? (A stalled board never does.)"""

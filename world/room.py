@@ -288,7 +288,8 @@ class _Parser:
 
 def pose_problem(room: Room, x: float, y: float) -> str | None:
     """Why the robot (radius ROBOT_RADIUS_M) cannot stand at (x, y), or None: it overlaps a wall
-    or an obstacle, stands inside a box, or is outside every closed wall."""
+    or an obstacle, stands inside a box, or is off the floor: outside the closed outer wall, or
+    inside a closed wall within it (even-odd over the closed walls)."""
     at = f"the robot (radius {ROBOT_RADIUS_M} m) at ({x:.3f}, {y:.3f})"
     for w in room.segments():
         if _point_segment_distance((x, y), w.a, w.b) < ROBOT_RADIUS_M:

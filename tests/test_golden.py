@@ -1,0 +1,74 @@
+"""Golden digests: the traces of a few missions, byte for byte, as the reference models make them.
+
+A change that moves one of these is deliberate: explain it in its commit and renew the digests
+there (`python -m pytest tests/test_golden.py` prints the new ones on failure). The five
+processes give the same bytes as one process (the lockstep order is the same), so the
+multi-process case is held to the in-process goldens too (its events.jsonl adds only the
+`process` exit events).
+"""
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from wire.inproc import run_inprocess
+
+ROOT = Path(__file__).resolve().parents[1]
+FILES = ("bus.asc", "serial.log", "events.jsonl", "sonar.csv", "trajectory.csv")
+
+CASES = {
+    "map-fig81-s1": dict(mission="map", room="thesis-fig81", seed=1, until_s=40),
+    "wander-obstacles-s2": dict(mission="wander", room="obstacles", seed=2, until_s=30),
+    "fuzzy-obstacles-s1": dict(mission="fuzzy", room="obstacles", seed=1, until_s=25),
+    "light-s1": dict(mission="light", room="light", seed=1, until_s=20),
+}
+
+GOLDEN = {
+    "map-fig81-s1": {"bus.asc": "ecd3d310e4a38edc", "serial.log": "3b26d2e99c348da9",
+                     "events.jsonl": "ce75fe4a771debba", "sonar.csv": "9f82499c6b3f5228",
+                     "trajectory.csv": "0d3fe456e6a98862"},
+    "wander-obstacles-s2": {"bus.asc": "3d5eaa0d48686200", "serial.log": "9487d393c6e0f38c",
+                            "events.jsonl": "9aface5340823d24", "sonar.csv": "9046d48f715432c4",
+                            "trajectory.csv": "b8b25f91abb38cbb"},
+    "fuzzy-obstacles-s1": {"bus.asc": "41a6dab3febf252e", "serial.log": "d73485a4e34d0f99",
+                           "events.jsonl": "4337488f0898c99b", "sonar.csv": "daa759a7cce39f3a",
+                           "trajectory.csv": "555acccd44d8b54a"},
+    "light-s1": {"bus.asc": "d00e3fe5b267d4f2", "serial.log": "f8f48adf03a0b895",
+                 "events.jsonl": "7ecb205140ffe647", "sonar.csv": "cf8d1a1c26f98275",
+                 "trajectory.csv": "024cac60124f55c0"},
+}
+
+
+def digest_bytes(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()[:16]
+
+
+def digests(out: Path, drop_process_events: bool = False) -> dict[str, str]:
+    got = {}
+    for name in FILES:
+        data = (out / name).read_bytes()
+        if name == "events.jsonl" and drop_process_events:
+            data = b"".join(line for line in data.splitlines(keepends=True)
+                            if b'"kind":"process"' not in line)
+        got[name] = digest_bytes(data)
+    return got
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_in_process_traces_match_the_goldens(case, tmp_path):
+    run_inprocess(out_dir=tmp_path, **CASES[case])
+    assert digests(tmp_path) == GOLDEN[case], f"new digests for {case}: {digests(tmp_path)}"
+
+
+def test_five_processes_give_the_golden_bytes(tmp_path):
+    kw = CASES["map-fig81-s1"]
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "wire.sim", f"MISSION={kw['mission']}",
+                        f"ROOM={kw['room']}", f"SEED={kw['seed']}", f"UNTIL={kw['until_s']}",
+                        f"OUT={out}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert digests(out, drop_process_events=True) == GOLDEN["map-fig81-s1"]

@@ -1,12 +1,21 @@
 """A run's configuration: the `make sim` variables, validated once, with one clear error each.
 
-Bad input raises `ConfigError` (the launcher prints its one line and exits 2).
+Bad input raises `ConfigError` with one line naming the variable and the accepted range (the
+launcher prints it and exits 2 before any process starts). Every number must parse, be finite and
+lie in its range: SEED 0..2**32-1, UNTIL 0.001..1e6 virtual s, SPEED 0 or 0.01..1000, START and
+TARGET x, y within +-1000 m and a heading within +-360 deg, DEST 0..MAX_NODES-1; MAP and FAULTS
+files are read and checked whole. `finite_number`, `integer`, `parse_floats` and `speed_factor`
+are the validators, for `wire.serve`'s options too.
+Not checked here: whether START or TARGET lies in the room (wire.sim's input_problem, with the room).
 """
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from controller.mapfile import MAX_NODES          # DEST is 0..MAX_NODES-1
 from wire.sched import MS, S
 
 
@@ -75,63 +84,134 @@ class RunConfig:
         return cls(**d)
 
 
-def _number(name: str, text: str, kind=float):
+# ------------------------------------------------------------------ accepted ranges (README: reliability)
+SEED_MAX = 2**32 - 1               # numpy seeds any non-negative integer; 32 bits is a documented, printable range
+UNTIL_MIN_S, UNTIL_MAX_S = 0.001, 1e6          # 1 ms .. 11.6 days of virtual time: a run that ends
+SPEED_MIN, SPEED_MAX = 0.01, 1000.0            # besides 0; below 0.01 a virtual second takes > 100 s of wall time
+COORD_LIMIT_M = 1000.0             # |x|, |y| of any position (START, TARGET, room files): no overflow in the acoustics
+HEADING_LIMIT_DEG = 360.0
+_INTEGER = re.compile(r"\s*[+-]?[0-9]{1,30}\s*")
+
+
+def _range(lo: float, hi: float) -> str:
+    return f"[{lo:g}, {hi:g}]"
+
+
+def finite_number(name: str, text: str, lo: float, hi: float, what: str = "") -> float:
+    """`text` as a finite float in [lo, hi], or ConfigError naming `name` and the accepted range
+    (NaN, +-inf and numbers beyond the float's range are refused like any other)."""
+    rng = f"a finite number in {_range(lo, hi)}{' ' + what if what else ''}"
     try:
-        return kind(text)
-    except ValueError:
-        raise ConfigError(f"{name}={text!r}: not a{'n integer' if kind is int else ' number'}") from None
+        v = float(text)
+    except (ValueError, TypeError):
+        raise ConfigError(f"{name}={_q(text)}: not a number (expected {rng})") from None
+    if not (math.isfinite(v) and lo <= v <= hi):
+        raise ConfigError(f"{name}={_q(text)}: must be {rng}")
+    return v
 
 
-def parse_floats(name: str, text: str, count: int, form: str) -> tuple[float, ...]:
+def integer(name: str, text: str, lo: int, hi: int, what: str = "") -> int:
+    """`text` as a decimal integer in lo..hi (ASCII digits; no float, no 1_000), or ConfigError."""
+    rng = f"an integer in {lo}..{hi}{' ' + what if what else ''}"
+    if not isinstance(text, str) or not _INTEGER.fullmatch(text):
+        if isinstance(text, str) and re.fullmatch(r"\s*[+-]?[0-9]+\s*", text):
+            raise ConfigError(f"{name}={_q(text)}: must be {rng}")      # digits beyond any range
+        raise ConfigError(f"{name}={_q(text)}: not an integer (expected {rng})")
+    v = int(text)
+    if not lo <= v <= hi:
+        raise ConfigError(f"{name}={_q(text)}: must be {rng}")
+    return v
+
+
+def parse_floats(name: str, text: str, count: int, form: str,
+                 ranges: list[tuple[str, float, float]] | None = None) -> tuple[float, ...]:
+    """`count` comma-separated finite numbers; `ranges` gives each one's (label, lo, hi)."""
     parts = text.split(",")
     if len(parts) != count:
-        raise ConfigError(f"{name}={text!r}: expected {form}")
-    return tuple(_number(name, p.strip()) for p in parts)
+        raise ConfigError(f"{name}={_q(text)}: expected {form}")
+    ranges = ranges or [(f"value {i + 1}", -math.inf, math.inf) for i in range(count)]
+    out = []
+    for part, (label, lo, hi) in zip(parts, ranges):
+        try:
+            v = float(part)
+        except ValueError:
+            raise ConfigError(f"{name}={_q(text)}: {label} {part.strip()!r} is not a number (expected {form})") from None
+        if not (math.isfinite(v) and lo <= v <= hi):
+            bound = f" in {_range(lo, hi)}" if math.isfinite(lo) else ""
+            raise ConfigError(f"{name}={_q(text)}: {label} must be a finite number{bound} (expected {form})")
+        out.append(v)
+    return tuple(out)
+
+
+XY = [("x", -COORD_LIMIT_M, COORD_LIMIT_M), ("y", -COORD_LIMIT_M, COORD_LIMIT_M)]
+POSE = XY + [("heading", -HEADING_LIMIT_DEG, HEADING_LIMIT_DEG)]
+
+
+def speed_factor(name: str, text: str) -> float:
+    """0 (unpaced) or a real-time factor in [SPEED_MIN, SPEED_MAX]: a factor that cannot advance
+    virtual time (1e-300) is refused, not a run that never ends."""
+    rng = (f"0 (as fast as possible) or a factor of real time in {_range(SPEED_MIN, SPEED_MAX)} "
+           f"(below {SPEED_MIN:g} a virtual second takes more than {1 / SPEED_MIN:g} s)")
+    try:
+        v = float(text)
+    except (ValueError, TypeError):
+        raise ConfigError(f"{name}={_q(text)}: not a number (expected {rng})") from None
+    if not (math.isfinite(v) and (v == 0 or SPEED_MIN <= v <= SPEED_MAX)):
+        raise ConfigError(f"{name}={_q(text)}: must be {rng}")
+    return v
+
+
+def _q(text) -> str:
+    """A value as quoted in a message: repr, cut at 60 characters (one short line)."""
+    return repr(text) if not isinstance(text, str) or len(text) <= 60 else repr(text[:60]) + "..."
 
 
 def _switch(name: str, text: str) -> bool:
     if text not in ("0", "1", "on", "off", "yes", "no"):
-        raise ConfigError(f"{name}={text!r}: must be 1 or 0")
+        raise ConfigError(f"{name}={_q(text)}: must be 1 or 0")
     return text in ("1", "on", "yes")
 
 
+def _is_file(path: str) -> bool:
+    """Path.is_file without the exceptions of a path too long or holding a NUL."""
+    try:
+        return Path(path).is_file()
+    except (OSError, ValueError):
+        return False
+
+
 def from_variables(v: dict[str, str | None]) -> RunConfig:
-    """Build a RunConfig from the `make sim` variables (strings; empty or None = default)."""
+    """Build a RunConfig from the `make sim` variables (strings; empty or None = default).
+    Every value is checked here, before any process starts: type, finiteness, range."""
     v = {k: (val if val not in ("", None) else None) for k, val in v.items()}
     cfg = RunConfig()
     if v.get("MISSION"):
         if v["MISSION"] not in MISSIONS:
-            raise ConfigError(f"MISSION={v['MISSION']!r}: unknown mission (one of {', '.join(MISSIONS)})")
+            raise ConfigError(f"MISSION={_q(v['MISSION'])}: unknown mission (one of {', '.join(MISSIONS)})")
         cfg.mission = v["MISSION"]
     if v.get("ROOM"):
         cfg.room = v["ROOM"]
     if v.get("SEED"):
-        cfg.seed = _number("SEED", v["SEED"], int)
+        cfg.seed = integer("SEED", v["SEED"], 0, SEED_MAX)
     if v.get("UNTIL"):
-        cfg.until_s = _number("UNTIL", v["UNTIL"])
-        if cfg.until_s <= 0:
-            raise ConfigError(f"UNTIL={v['UNTIL']!r}: must be a positive number of virtual seconds")
+        cfg.until_s = finite_number("UNTIL", v["UNTIL"], UNTIL_MIN_S, UNTIL_MAX_S, "(positive virtual seconds)")
     if v.get("SPEED"):
-        cfg.speed = _number("SPEED", v["SPEED"])
-        if cfg.speed < 0:
-            raise ConfigError(f"SPEED={v['SPEED']!r}: must be 0 (as fast as possible) or a positive factor")
+        cfg.speed = speed_factor("SPEED", v["SPEED"])
     if v.get("START"):
-        cfg.start = parse_floats("START", v["START"], 3, "x,y,heading_deg (metres, degrees)")
+        cfg.start = parse_floats("START", v["START"], 3, "x,y,heading_deg (metres, degrees)", POSE)
     if v.get("SENSOR7"):
-        cfg.sensor7 = _number("SENSOR7", v["SENSOR7"], int)
-        if cfg.sensor7 not in (300, 315):
-            raise ConfigError(f"SENSOR7={v['SENSOR7']!r}: must be 315 or 300")
+        if v["SENSOR7"].strip() not in ("300", "315"):
+            raise ConfigError(f"SENSOR7={_q(v['SENSOR7'])}: must be 315 or 300 (degrees)")
+        cfg.sensor7 = int(v["SENSOR7"])
     if v.get("DEST"):
-        cfg.dest = _number("DEST", v["DEST"], int)
+        cfg.dest = integer("DEST", v["DEST"], 0, MAX_NODES - 1, "(a node of the map, 0-based)")
     if v.get("MAP"):
-        if not Path(v["MAP"]).is_file():
-            raise ConfigError(f"MAP={v['MAP']!r}: no such file")
-        cfg.map_path = str(Path(v["MAP"]).resolve())
+        cfg.map_path = _map(v["MAP"])
     if v.get("TARGET"):
-        cfg.target = parse_floats("TARGET", v["TARGET"], 2, "x,y (metres)")
+        cfg.target = parse_floats("TARGET", v["TARGET"], 2, "x,y (metres)", XY)
     if v.get("DEFUZZ"):
         if v["DEFUZZ"].upper() not in ("MOM", "COA", "CLA"):
-            raise ConfigError(f"DEFUZZ={v['DEFUZZ']!r}: must be MOM, COA or CLA")
+            raise ConfigError(f"DEFUZZ={_q(v['DEFUZZ'])}: must be MOM, COA or CLA")
         cfg.defuzz = v["DEFUZZ"].upper()
     if v.get("FAULTS"):
         from wire.faults import fault_path, load_faults
@@ -141,10 +221,22 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         cfg.out_dir = v["OUT"]
     if v.get("BUSLOG"):
         if v["BUSLOG"] not in ("asc", "blf", "log", "csv"):
-            raise ConfigError(f"BUSLOG={v['BUSLOG']!r}: must be asc, blf, log or csv")
+            raise ConfigError(f"BUSLOG={_q(v['BUSLOG'])}: must be asc, blf, log or csv")
         cfg.bus_format = v["BUSLOG"]
     if v.get("TRACE"):
         cfg.trace = _switch("TRACE", v["TRACE"])
     if v.get("VCD"):
         cfg.vcd = _switch("VCD", v["VCD"])
     return cfg
+
+
+def _map(text: str) -> str:
+    """MAP: a location.map that reads as one (every node checked), as an absolute path."""
+    from controller.mapfile import read_location_map
+    if not _is_file(text):
+        raise ConfigError(f"MAP={_q(text)}: no such file")
+    try:
+        read_location_map(text)
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"MAP={_q(text)}: {exc}") from None
+    return str(Path(text).resolve())

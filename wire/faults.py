@@ -1,7 +1,10 @@
 """Fault files (INTERFACES §4) and the faults each host injects where their physics is (DESIGN §4).
 
 A fault file is TOML with `[[fault]]` tables. `load_faults(path)` validates it once and raises
-ConfigError with one line naming the file, the fault and the key. Each host builds a `FaultSet`
+ConfigError with one line naming the file, the fault and the key: a file that is not UTF-8 or not
+TOML, a `fault` that is not an array of tables, a wrong type, a number that is not finite or beyond
+TIME_MAX_S (1e6: `start`, `duration`, any number), an integer beyond 0..255, as well as the
+per-kind ranges below. Each host builds a `FaultSet`
 from the same list and asks it for the faults of the wires it owns; a fault acts only inside its
 window [start, start + duration) and draws from its own generator, seeded from SEED and its id,
 so a run is reproducible and one fault's draws never shift another's.
@@ -34,6 +37,7 @@ Kinds by wire (rate is per the unit named; kinds without a rate act on every uni
 """
 from __future__ import annotations
 
+import math
 import tomllib
 import zlib
 from dataclasses import dataclass, field
@@ -45,6 +49,7 @@ from wire.config import ConfigError
 from wire.sched import S
 
 LOG_LIMIT = 200                  # events per fault; the count goes on
+TIME_MAX_S = 1e6                 # `start`, `duration` (and any number): UNTIL's bound, virtual seconds
 
 RATED = {"bit-flip", "burst", "drop-byte", "insert-byte", "drop-cycle", "glitch", "no-echo",
          "ghost", "crosstalk", "slip"}
@@ -87,24 +92,31 @@ class Fault:
         return t_ns >= self.start_ns and (self.end_ns is None or t_ns < self.end_ns)
 
 
-def _check(where: str, f: dict) -> Fault:
+def _check(where: str, f) -> Fault:
+    if not isinstance(f, dict):
+        raise ConfigError(f"{where}: must be a table ([[fault]]), got {_shown(f)}")
     unknown = set(f) - KEYS
     if unknown:
-        raise ConfigError(f"{where}: unknown key {sorted(unknown)[0]!r} (one of {', '.join(sorted(KEYS))})")
+        raise ConfigError(f"{where}: unknown key {_shown(sorted(unknown)[0])} (one of {', '.join(sorted(KEYS))})")
     for key in ("id", "wire", "kind"):
         if not isinstance(f.get(key), str) or not f[key]:
             raise ConfigError(f"{where}: `{key}` is required (a string)")
     wire, kind = f["wire"], f["kind"]
     if wire not in KINDS:
-        raise ConfigError(f"{where}: unknown wire {wire!r} (one of {', '.join(sorted(KINDS))})")
+        raise ConfigError(f"{where}: unknown wire {_shown(wire)} (one of {', '.join(sorted(KINDS))})")
     if kind not in KINDS[wire]:
-        raise ConfigError(f"{where}: kind {kind!r} does not act on {wire} (one of {', '.join(sorted(KINDS[wire]))})")
+        raise ConfigError(f"{where}: kind {_shown(kind)} does not act on {wire} (one of {', '.join(sorted(KINDS[wire]))})")
     for key in ("rate", "start", "duration", "range_m", "percent"):
         if key in f and (isinstance(f[key], bool) or not isinstance(f[key], (int, float))):
-            raise ConfigError(f"{where}: `{key}` must be a number, got {f[key]!r}")
+            raise ConfigError(f"{where}: `{key}` must be a number, got {_shown(f[key])}")
+        if key in f and not (abs(f[key]) <= TIME_MAX_S and math.isfinite(f[key])):
+            raise ConfigError(f"{where}: `{key}` must be a finite number (at most {TIME_MAX_S:g}), "
+                              f"got {_shown(f[key])}")
     for key in ("bit", "value", "length"):
         if key in f and (isinstance(f[key], bool) or not isinstance(f[key], int)):
-            raise ConfigError(f"{where}: `{key}` must be an integer, got {f[key]!r}")
+            raise ConfigError(f"{where}: `{key}` must be an integer, got {_shown(f[key])}")
+        if key in f and not 0 <= f[key] <= 255:
+            raise ConfigError(f"{where}: `{key}` must be an integer in 0..255, got {_shown(f[key])}")
     if "rate" in f and kind not in RATED:
         raise ConfigError(f"{where}: {kind} acts on every unit of its window; it takes no `rate`")
     if kind in RATED and not 0.0 < f.get("rate", 1.0) <= 1.0:
@@ -135,21 +147,27 @@ def examples() -> list[str]:
 def fault_path(name_or_path: str | Path) -> Path:
     """A fault file's path: the file itself, or a shipped example by name (FAULTS=noisy-line)."""
     p = Path(name_or_path)
-    if p.is_file():
+    if _is_file(p):
         return p
     shipped = EXAMPLES / f"{name_or_path}.toml"
-    if shipped.is_file():
+    if _is_file(shipped):
         return shipped
-    raise ConfigError(f"FAULTS={str(name_or_path)!r}: no such file, nor a shipped example "
+    raise ConfigError(f"FAULTS={_shown(str(name_or_path))}: no such file, nor a shipped example "
                       f"({', '.join(examples())})")
 
 
 def load_faults(path: str | Path) -> list[Fault]:
     p = fault_path(path)
     try:
-        doc = tomllib.loads(p.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
+        doc = tomllib.loads(p.read_bytes().decode("utf-8"))
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot be read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise ConfigError(f"{p}: not a TOML file (not UTF-8 text: byte {e.start}: {e.reason})") from None
+    except tomllib.TOMLDecodeError as e:
         raise ConfigError(f"{p}: not a TOML file ({e})") from None
+    except RecursionError:
+        raise ConfigError(f"{p}: not a TOML file (nested too deeply)") from None
     extra = set(doc) - {"fault"}
     if extra:
         raise ConfigError(f"{p}: unknown table {sorted(extra)[0]!r} (a fault file has [[fault]] tables)")
@@ -164,6 +182,18 @@ def load_faults(path: str | Path) -> list[Fault]:
         seen.add(fault.id)
         faults.append(fault)
     return faults
+
+
+def _is_file(p: Path) -> bool:
+    try:
+        return p.is_file()
+    except (OSError, ValueError):        # a name too long, or holding a NUL
+        return False
+
+
+def _shown(v) -> str:
+    r = repr(v)
+    return r if len(r) <= 60 else r[:60] + "..."
 
 
 @dataclass

@@ -6,7 +6,12 @@ says `units = "in"`; angles are degrees, 0 = +x, counter-clockwise positive. Doo
 wall polylines.
 
 Supported: shipped room names (`world/rooms/<name>.toml`) or a path; every key checked; a bad file
-raises `RoomError` with one line naming the file, the key and what is wrong.
+(not readable, not UTF-8, not TOML, a wrong type, a number that is not finite or not in range)
+raises `RoomError` with one line naming the file, the key and what is wrong or the accepted range.
+Physical bounds, in metres after `units`: every coordinate within +-COORD_LIMIT_M, the walls within
+ROOM_SIZE_MAX_M (a room larger than a building is refused), every wall face, radius and box side
+at least SIZE_MIN_M (1 mm) and at most ROOM_SIZE_MAX_M, headings and angles within +-360 deg,
+lamp intensities 0..INTENSITY_MAX, torch times 0..1e6 s.
 Not modelled: curved walls, wall height, floor features.
 """
 from __future__ import annotations
@@ -20,6 +25,12 @@ ROOMS_DIR = Path(__file__).with_name("rooms")
 MATERIALS = ("smooth", "rough", "absorbent")
 INCH = 0.0254
 ROBOT_RADIUS_M = 0.15          # the 30 cm base plate (thesis 3.2)
+COORD_LIMIT_M = 1000.0         # |x|, |y| of any point: far beyond any room, far below overflow
+ROOM_SIZE_MAX_M = 100.0        # width and depth of the walls' bounding box: a building
+SIZE_MIN_M = 0.001             # a wall face, a radius, a box side: 1 mm (a box of 1e-200 is no box)
+ANGLE_LIMIT_DEG = 360.0
+INTENSITY_MAX = 1000.0         # lamp intensity (1.0 = lamp_lux_at_1m)
+TIME_MAX_S = 1e6               # torch `at` and `duration`: UNTIL's bound
 
 
 class RoomError(Exception):
@@ -116,17 +127,32 @@ def shipped_rooms() -> list[str]:
 def load_room(name_or_path: str) -> Room:
     """A shipped room by name (`thesis-fig81`) or a room file by path."""
     path = Path(name_or_path)
-    if not path.suffix and not path.exists():
+    if not path.suffix and not _exists(path):
         path = ROOMS_DIR / f"{name_or_path}.toml"
-    if not path.is_file():
+    if not _exists(path, file=True):
         raise RoomError(f"{name_or_path}: ROOM: not a shipped room ({', '.join(shipped_rooms())}) "
                         f"nor a readable file")
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
+        text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise RoomError(f"{path}: (file): cannot be read: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise RoomError(f"{path}: (file): not UTF-8 text (byte {exc.start}: {exc.reason})") from None
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise RoomError(f"{path}: (file): not valid TOML: {exc}") from None
+    except RecursionError:
+        raise RoomError(f"{path}: (file): not valid TOML: nested too deeply") from None
     return _Parser(str(path), data).room()
+
+
+def _exists(path: Path, file: bool = False) -> bool:
+    """exists() / is_file() without the exceptions of a name too long or holding a NUL."""
+    try:
+        return path.is_file() if file else path.exists()
+    except (OSError, ValueError):
+        return False
 
 
 class _Parser:
@@ -150,29 +176,49 @@ class _Parser:
             if k not in table:
                 self.fail(f"{where}.{k}" if where else k, "missing")
 
-    def number(self, v, key: str, positive: bool = False, nonneg: bool = False) -> float:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            self.fail(key, f"must be a finite number, got {v!r}")
-        if positive and v <= 0:
-            self.fail(key, f"must be > 0, got {v!r}")
-        if nonneg and v < 0:
-            self.fail(key, f"must be >= 0, got {v!r}")
-        return float(v)
+    def number(self, v, key: str, lo: float, hi: float, unit: str = "", positive: bool = False) -> float:
+        """A finite number in [lo, hi] (in the file's units; `positive`: lo excluded)."""
+        rng = f"{'(' if positive else '['}{lo:g}, {hi:g}]{' ' + unit if unit else ''}"
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            self.fail(key, f"must be a finite number in {rng}, got {_shown(v)}")
+        try:
+            f = float(v)
+        except OverflowError:                    # a TOML integer beyond any float
+            self.fail(key, f"must be a finite number in {rng}, got an integer of {len(str(abs(v)))} digits")
+        if not math.isfinite(f) or not lo <= f <= hi or (positive and f == lo):
+            self.fail(key, f"must be a finite number in {rng}, got {_shown(v)}")
+        return f
+
+    def length(self, v, key: str, what: str) -> float:
+        """A size in metres (after units): SIZE_MIN_M..ROOM_SIZE_MAX_M."""
+        m = self.number(v, key, -math.inf, math.inf) * self.scale
+        if not SIZE_MIN_M <= m <= ROOM_SIZE_MAX_M:
+            self.fail(key, f"{what} must be {SIZE_MIN_M:g}..{ROOM_SIZE_MAX_M:g} m, got {_shown(v)}"
+                      f"{' in' if self.scale != 1.0 else ''}")
+        return m
+
+    def coord(self, v, key: str) -> float:
+        lim = COORD_LIMIT_M / self.scale
+        unit = f"in (+-{COORD_LIMIT_M:g} m)" if self.scale != 1.0 else "m"
+        return self.number(v, key, -lim, lim, unit) * self.scale
+
+    def angle(self, v, key: str) -> float:
+        return self.number(v, key, -ANGLE_LIMIT_DEG, ANGLE_LIMIT_DEG, "deg")
 
     def point(self, v, key: str) -> tuple[float, float]:
         if not isinstance(v, list) or len(v) != 2:
-            self.fail(key, f"must be [x, y], got {v!r}")
-        return (self.number(v[0], key) * self.scale, self.number(v[1], key) * self.scale)
+            self.fail(key, f"must be [x, y], got {_shown(v)}")
+        return (self.coord(v[0], key), self.coord(v[1], key))
 
     def material(self, table: dict, key: str) -> str:
         m = table.get("material", "smooth")
         if m not in MATERIALS:
-            self.fail(key, f"unknown material {m!r} (expected one of {', '.join(MATERIALS)})")
+            self.fail(key, f"unknown material {_shown(m)} (expected one of {', '.join(MATERIALS)})")
         return m
 
     def string(self, v, key: str) -> str:
         if not isinstance(v, str):
-            self.fail(key, f"must be a string, got {v!r}")
+            self.fail(key, f"must be a string, got {_shown(v)}")
         return v
 
     def array_of_tables(self, key: str) -> list:
@@ -187,7 +233,7 @@ class _Parser:
         self.keys(d, self.TOP, "", required=("name", "wall", "robot"))
         units = d.get("units", "m")
         if units not in ("m", "in"):
-            self.fail("units", f"must be \"m\" or \"in\", got {units!r}")
+            self.fail("units", f"must be \"m\" or \"in\", got {_shown(units)}")
         self.scale = INCH if units == "in" else 1.0
         walls, polylines = self.walls()
         obstacles = [self.obstacle(t, i) for i, t in enumerate(self.array_of_tables("obstacle"))]
@@ -197,6 +243,9 @@ class _Parser:
         target = self.target()
         xs = [p[0] for w in walls for p in (w.a, w.b)]
         ys = [p[1] for w in walls for p in (w.a, w.b)]
+        if max(xs) - min(xs) > ROOM_SIZE_MAX_M or max(ys) - min(ys) > ROOM_SIZE_MAX_M:
+            self.fail("wall", f"the walls span {max(xs) - min(xs):.6g} x {max(ys) - min(ys):.6g} m; "
+                      f"a room must fit in {ROOM_SIZE_MAX_M:g} x {ROOM_SIZE_MAX_M:g} m")
         room = Room(self.string(d["name"], "name"), self.string(d.get("description", ""), "description"),
                     walls, obstacles, lights, torches, start, target,
                     (min(xs), min(ys), max(xs), max(ys)), self.path, polylines)
@@ -217,12 +266,16 @@ class _Parser:
             pts = [self.point(p, f"{key}.points[{j}]") for j, p in enumerate(pts)]
             closed = t.get("closed", False)
             if not isinstance(closed, bool):
-                self.fail(f"{key}.closed", f"must be true or false, got {closed!r}")
+                self.fail(f"{key}.closed", f"must be true or false, got {_shown(closed)}")
             mat = self.material(t, f"{key}.material")
             ring = pts + [pts[0]] if closed and len(pts) > 2 else pts
             for j in range(len(ring) - 1):
-                if math.dist(ring[j], ring[j + 1]) < 1e-6:
-                    self.fail(f"{key}.points[{j + 1}]", "repeats the previous point (zero-length wall)")
+                gap = math.dist(ring[j], ring[j + 1])
+                if gap < 1e-6:
+                    self.fail(f"{key}.points[{(j + 1) % len(pts)}]", "repeats the previous point (zero-length wall)")
+                if gap < SIZE_MIN_M:
+                    self.fail(f"{key}.points[{(j + 1) % len(pts)}]", f"is {gap:.3g} m from the previous point: "
+                              f"a wall face must be {SIZE_MIN_M:g}..{ROOM_SIZE_MAX_M:g} m long")
                 walls.append(Wall(ring[j], ring[j + 1], mat, key))
             polylines.append({"points": pts, "closed": closed, "material": mat})
         return walls, polylines
@@ -237,41 +290,43 @@ class _Parser:
         if shape == "circle":
             if "radius" not in t:
                 self.fail(f"{key}.radius", "missing (a circle needs a radius)")
-            r = self.number(t["radius"], f"{key}.radius", positive=True) * self.scale
+            r = self.length(t["radius"], f"{key}.radius", "a radius")
             return Obstacle("circle", centre, mat, radius=r, source=key)
         if shape == "box":
             if "size" not in t:
                 self.fail(f"{key}.size", "missing (a box needs size = [width, depth])")
-            w, dpt = self.point(t["size"], f"{key}.size")
-            if w <= 0 or dpt <= 0:
-                self.fail(f"{key}.size", "width and depth must be > 0")
-            ang = self.number(t.get("angle", 0.0), f"{key}.angle")
+            size = t["size"]
+            if not isinstance(size, list) or len(size) != 2:
+                self.fail(f"{key}.size", f"must be [width, depth], got {_shown(size)}")
+            w, dpt = (self.length(v, f"{key}.size", "width and depth") for v in size)
+            ang = self.angle(t.get("angle", 0.0), f"{key}.angle")
             return Obstacle("box", centre, mat, size=(w, dpt), angle=ang, source=key)
-        self.fail(f"{key}.shape", f"unknown shape {shape!r} (expected \"circle\" or \"box\")")
+        self.fail(f"{key}.shape", f"unknown shape {_shown(shape)} (expected \"circle\" or \"box\")")
 
     def lamp(self, t, i: int) -> Lamp:
         key = f"light[{i}]"
         self.keys(t, {"position", "intensity"}, key, required=("position",))
         return Lamp(self.point(t["position"], f"{key}.position"),
-                    self.number(t.get("intensity", 1.0), f"{key}.intensity", nonneg=True))
+                    self.number(t.get("intensity", 1.0), f"{key}.intensity", 0.0, INTENSITY_MAX))
 
     def torch(self, t, i: int) -> Torch:
         key = f"torch[{i}]"
         self.keys(t, {"at", "duration", "side"}, key, required=("at", "side"))
         side = t["side"]
         if side not in ("left", "right"):
-            self.fail(f"{key}.side", f"must be \"left\" or \"right\", got {side!r}")
-        return Torch(self.number(t["at"], f"{key}.at", nonneg=True),
-                     self.number(t.get("duration", 3.0), f"{key}.duration", positive=True), side)
+            self.fail(f"{key}.side", f"must be \"left\" or \"right\", got {_shown(side)}")
+        return Torch(self.number(t["at"], f"{key}.at", 0.0, TIME_MAX_S, "s"),
+                     self.number(t.get("duration", 3.0), f"{key}.duration", 0.0, TIME_MAX_S, "s",
+                                 positive=True), side)
 
     def start(self) -> tuple[float, float, float]:
         robot = self.data["robot"]
         self.keys(robot, {"start"}, "robot", required=("start",))
         s = robot["start"]
         if not isinstance(s, list) or len(s) != 3:
-            self.fail("robot.start", f"must be [x, y, heading_deg], got {s!r}")
+            self.fail("robot.start", f"must be [x, y, heading_deg], got {_shown(s)}")
         x, y = self.point(s[:2], "robot.start")
-        return (x, y, self.number(s[2], "robot.start"))
+        return (x, y, self.angle(s[2], "robot.start"))
 
     def target(self) -> tuple[float, float] | None:
         if "target" not in self.data:
@@ -284,6 +339,12 @@ class _Parser:
         problem = pose_problem(room, room.start[0], room.start[1])
         if problem:
             self.fail("robot.start", problem)
+
+
+def _shown(v) -> str:
+    """A value as quoted in a message: repr, cut at 60 characters (one short line)."""
+    r = repr(v)
+    return r if len(r) <= 60 else r[:60] + "..."
 
 
 def pose_problem(room: Room, x: float, y: float) -> str | None:

@@ -4,8 +4,15 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 
-SIM_VARS := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG
-SIM_ARGS := $(foreach v,$(SIM_VARS),$(if $(value $(v)),$(v)=$(value $(v))))
+# make sim forwards the known variables (from the command line or the environment) and every other
+# command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
+# ones instead of make dropping it. Values are passed unexpanded and single-quoted (OUT with spaces).
+SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE
+MAKE_VARS := PYTHON SONAR_PORT BUS MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
+CMDLINE_VARS = $(foreach v,$(.VARIABLES),$(if $(filter command line,$(origin $(v))),$(v)))
+shell_quote = '$(subst ','\'',$(1))'
+SIM_ARGS = $(strip $(foreach v,$(filter-out $(CMDLINE_VARS),$(SIM_VARS)),$(if $(value $(v)),$(call shell_quote,$(v)=$(value $(v))))) \
+           $(foreach v,$(filter-out $(MAKE_VARS),$(CMDLINE_VARS)),$(call shell_quote,$(v)=$(value $(v)))))
 
 .PHONY: sim test conformance bench clean
 
@@ -15,8 +22,11 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+# make exits 2 for any failing recipe, so the program's own status (0 success or UNTIL reached,
+# 1 mission failure or a process died, 2 bad input) is the last line: "exit status N".
+# Scripts that need it as a status run $(PY) -m wire.sim directly.
 sim: $(STAMP)
-	$(PY) -m wire.sim $(SIM_ARGS)
+	@$(PY) -m wire.sim $(SIM_ARGS); status=$$?; echo "exit status $$status"; exit $$status
 
 test: $(STAMP)
 	$(PY) -m pytest

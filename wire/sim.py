@@ -8,6 +8,7 @@ Exit status: 0 success or UNTIL reached, 1 mission failure or a process died, 2 
 from __future__ import annotations
 
 import datetime
+import difflib
 import json
 import os
 import shutil
@@ -36,13 +37,23 @@ class BadInput(Exception):
 
 
 def parse_argv(argv: list[str]) -> dict[str, str]:
+    """VAR=value arguments; a misspelt or unknown VAR is refused with the list of known ones."""
     out = {}
     for arg in argv:
         key, eq, value = arg.partition("=")
-        if not eq or key not in VARIABLES:
-            raise BadInput(f"{arg!r}: expected VAR=value with VAR one of {', '.join(VARIABLES)}")
+        if not eq:
+            raise BadInput(f"{arg[:60]!r}: expected VAR=value with VAR one of {', '.join(VARIABLES)}")
+        if key not in VARIABLES:
+            near = difflib.get_close_matches(key, VARIABLES, n=1)
+            hint = f" (did you mean {near[0]}?)" if near else ""
+            raise BadInput(f"{key[:60]}: unknown variable{hint}; known: {', '.join(VARIABLES)}")
         out[key] = value
     return out
+
+
+def one_line(exc: Exception) -> str:
+    """An error as the single stderr line of exit 2 (a value holding a newline cannot split it)."""
+    return " ".join(str(exc).split("\n"))
 
 
 def default_out(mission: str) -> Path:
@@ -204,7 +215,7 @@ def main(argv=None) -> int:
         cfg = from_variables(parse_argv(argv))
         room = load_room(cfg.room)
     except (BadInput, ConfigError, RoomError) as exc:
-        print(f"sim: {exc}", file=sys.stderr)
+        print(f"sim: {one_line(exc)}", file=sys.stderr)
         return 2
     if cfg.mission == "navigate" and cfg.map_path is None:
         cfg.map_path = latest_map()
@@ -213,7 +224,7 @@ def main(argv=None) -> int:
             return 2
     problem = input_problem(cfg, room)
     if problem:
-        print(f"sim: {problem}", file=sys.stderr)
+        print(f"sim: {one_line(problem)}", file=sys.stderr)
         return 2
     out = Path(cfg.out_dir) if cfg.out_dir else default_out(cfg.mission)
     try:

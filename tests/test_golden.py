@@ -64,11 +64,14 @@ def test_in_process_traces_match_the_goldens(case, tmp_path):
     assert digests(tmp_path) == GOLDEN[case], f"new digests for {case}: {digests(tmp_path)}"
 
 
-def test_five_processes_give_the_golden_bytes(tmp_path):
-    kw = CASES["map-fig81-s1"]
+@pytest.mark.parametrize("case", ["map-fig81-s1", "light-s1"])
+def test_five_processes_give_the_golden_bytes(case, tmp_path):
+    """Also the lookahead's proof: the controller runs ahead of the world (map), and its
+    light-board writes wait for the world's LDR volts of their own quantum (light)."""
+    kw = CASES[case]
     out = tmp_path / "run"
     r = subprocess.run([sys.executable, "-m", "wire.sim", f"MISSION={kw['mission']}",
                         f"ROOM={kw['room']}", f"SEED={kw['seed']}", f"UNTIL={kw['until_s']}",
                         f"OUT={out}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
-    assert digests(out, drop_process_events=True) == GOLDEN["map-fig81-s1"]
+    assert digests(out, drop_process_events=True) == GOLDEN[case]

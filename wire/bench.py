@@ -46,8 +46,8 @@ def _run_sim_in(out: Path, mission: str, room: str, until: int, trace: str) -> d
 
 def _board_server(fd: int, parent_fd: int) -> None:
     from wire.channel import ChannelClosed
-    from wire.hosts import LocomotionHost
-    from wire.proc import serve_bus_quantum
+    from wire.hosts.board import serve_bus_quantum
+    from wire.hosts.locomotion import LocomotionHost
     os.close(parent_fd)                 # the forked copy of the parent's end would keep us alive
     host = LocomotionHost(RunConfig())
     ch = Channel.from_fd(fd)
@@ -59,7 +59,7 @@ def _board_server(fd: int, parent_fd: int) -> None:
 
 
 def isa_read_round_trip(n: int = 5000) -> dict:
-    from wire.proc import RemoteBoard
+    from wire.busmaster import RemoteBoard
     a, b = Channel.pair("bench")
     proc = multiprocessing.get_context("fork").Process(target=_board_server, args=(b.fileno(), a.fileno()),
                                                        daemon=True)

@@ -39,10 +39,12 @@ class InProcessRun:
         self.frames = []
         if sonar_due:
             self.sonar.run(t0, t1)
-            self.frames = m.unpack_frames(self.world.sonar_done(self.sonar.done()))
-        self.ctl.run(t1)
+            done = self.sonar.done()
+            self.world.sonar_done(done)
+            self.frames = m.split_sonar_done(done)[1]
+        ctl_status = self.ctl.run(t1)
         self.world.motors_done(self.loco.done())
-        status = self.world.controller_done(self.ctl.status())
+        status = self.world.controller_done(ctl_status)
         self.t = t1
         if status and "result" in status:
             self.stop = "mission"

@@ -1,18 +1,22 @@
 """The binary frames that cross process boundaries (internal; documented in README §Architecture).
 
-Lockstep channel (world <-> every other process), one packet each:
-  TICK  b"T" <q t0_ns> <q t1_ns> payload     world -> node: run quantum [t0, t1)
-  DONE  b"D" payload                          node -> world: quantum finished
-  STOP  b"X" reason(utf-8)                    world -> node: end of run
+Lockstep channel (world <-> each board process), one packet each:
+  TICK  b"T" <q t0_ns> <q t1_ns> payload     world -> board: run quantum [t0, t1)
+  DONE  b"D" payload                          board -> world: quantum finished
+  STOP  b"X" reason(utf-8)                    world -> every process: end of run
   PING  b"P" indices(bytes)                   sonar-board -> world: a firing group's INIT rose
   ECHO  b"E" json([[delay_ns, ...] x3])       world -> sonar-board: what each receiver hears
-  L     b"L"                                  light-board -> world: LDR volts now (answer: LDR)
-Payloads: locomotion TICK = COUNTS at t0, t0+1 ms, ..., t1; its DONE = MOTORS; sonar DONE = NEXT +
-FRAMEs; controller TICK = the previous quantum's FRAMEs (bytes travel on the pty), DONE = JSON
-status ({"behaviour": ..., "result": [outcome, reason]}) or empty.
+  L     b"L" <q t_ns>                         light-board -> world: LDR volts at the end of the
+                                              quantum holding t (answer: LDR)
+Payloads: locomotion TICK = COUNTS at t0, t0+1 ms, ..., t1; its DONE = MOTORS + the controller's
+status of the same quantum (JSON {"behaviour": ..., "result": [outcome, reason]} or empty);
+sonar DONE = NEXT. The controller gets no TICK: it runs its quanta on its own.
+Sonar frames channel (sonar-board -> controller), after each quantum the board ran:
+  FRAMES b"F" <q t1_ns> NEXT FRAME...         the quantum's frames (the bytes travel on the pty)
 Bus channel (controller <-> a board), packets of 12-byte cycle records <B kind><B value><H addr><q t_ns>:
   kind W = posted write, R = read (last record of its packet; the board answers one byte),
-  E = end of quantum (the board runs to t and reports to the world).
+  E = end of quantum (last record of its packet; the board runs to t; the rest of the packet is
+  the controller's status for the world, JSON or empty).
 """
 from __future__ import annotations
 
@@ -30,7 +34,9 @@ COUNTS = struct.Struct("<qq")       # left, right quadrature counts at one insta
 LDR = struct.Struct("<dd")
 MOTORS = struct.Struct("<BBBB")     # left duty, left SIGN, right duty, right SIGN
 NEXT = struct.Struct("<q")          # a host's next event time (ns), -1 for none
-LDR_QUERY = b"L"                    # light-board -> world: LDR volts now (answered with LDR)
+LDR_QUERY = b"L"                    # light-board -> world: LDR volts (answered with LDR)
+FRAMES = b"F"                       # sonar-board -> controller: a quantum's frames
+_T = struct.Struct("<q")
 
 
 def tick(t0: int, t1: int, payload: bytes = b"") -> bytes:
@@ -56,3 +62,41 @@ def pack_json(obj) -> bytes:
 
 def unpack_json(data: bytes):
     return json.loads(data) if data else None
+
+
+def ldr_query(t: int) -> bytes:
+    return LDR_QUERY + _T.pack(t)
+
+
+def parse_ldr_query(msg: bytes) -> int:
+    return _T.unpack_from(msg, 1)[0]
+
+
+def loco_done(motors: bytes, status: bytes) -> bytes:
+    return DONE + motors + status
+
+
+def parse_loco_done(msg: bytes) -> tuple[bytes, dict | None]:
+    """(MOTORS payload, the controller's status) from the locomotion board's DONE."""
+    return msg[1:1 + MOTORS.size], unpack_json(msg[1 + MOTORS.size:])
+
+
+def sonar_frames(t1: int, done: bytes) -> bytes:
+    """The sonar board's quantum for the controller: its DONE payload (NEXT + FRAMEs), tagged t1."""
+    return FRAMES + _T.pack(t1) + done
+
+
+def parse_sonar_frames(msg: bytes) -> tuple[int, int | None, list[tuple[int, int, int]]]:
+    """(t1, the board's next event or None, frames) of a FRAMES message."""
+    t1, nxt = _T.unpack_from(msg, 1)[0], NEXT.unpack_from(msg, 1 + _T.size)[0]
+    return t1, (None if nxt < 0 else nxt), unpack_frames(msg[1 + _T.size + NEXT.size:])
+
+
+def split_sonar_done(payload: bytes) -> tuple[int | None, list[tuple[int, int, int]]]:
+    """(the board's next event or None, frames) of a sonar DONE payload."""
+    nxt = NEXT.unpack_from(payload)[0]
+    return (None if nxt < 0 else nxt), unpack_frames(payload[NEXT.size:])
+
+
+def end_quantum(t1: int, status: bytes = b"") -> bytes:
+    return CYCLE.pack(CYCLE_END, 0, 0, t1) + status

@@ -1,0 +1,111 @@
+"""The CMi586's ISA bus master, and the controller's end of a bus channel to a board process.
+
+`BusMaster` decodes each I/O address to the board that claims it (74HCT138, emulators/platform.toml),
+applies `isa-bus` and board `unplug` faults, and records every cycle in the bus trace. A target is
+anything with `cycle_write`, `cycle_read` and `end_quantum`: a board host in the same process
+(wire/inproc.py) or a `RemoteBoard` (wire/proc.py).
+"""
+from __future__ import annotations
+
+from emulators import platform as platform_mod
+from wire import messages as m
+from wire.channel import Channel
+from wire.faults import FaultSet, data_faults
+from wire.trace import BusTrace
+
+
+class BusMaster:
+    """The CPU module's ISA bus: decodes each address to the board that claims it (74HCT138)."""
+
+    def __init__(self, targets: dict, trace: BusTrace, platform: dict | None = None,
+                 faults: FaultSet | None = None):
+        plat = platform or platform_mod.load()
+        self.floating = plat["isa"]["floating_value"]
+        self.decode = {}
+        self.board_of = {}
+        for seg in plat["isa"]["segments"]:
+            for a in range(seg["base"], seg["base"] + seg["size"]):
+                self.decode[a] = targets.get(seg["board"])
+                self.board_of[a] = "board-" + seg["board"].removesuffix("-board")
+        wired = faults is not None and faults.wires("isa-bus", *set(self.board_of.values()))
+        self.faults = faults if wired else None
+        self.targets = [t for t in targets.values() if t is not None]
+        self.trace = trace
+        self.reads = self.writes = 0
+        self.writes_by_address: dict[int, int] = {}
+
+    def read(self, address: int, t: int) -> int:
+        target = self.decode.get(address)
+        if self.faults is not None and not self._reaches(address, t):
+            target = None
+        value = target.cycle_read(address, t) if target is not None else self.floating
+        if self.faults is not None:
+            value = data_faults(self.faults, "isa-bus", value, t, address=f"0x{address:03X}", read=True)
+        self.reads += 1
+        self.trace.cycle(t, address, value, True)
+        return value
+
+    def write(self, address: int, value: int, t: int) -> None:
+        target = self.decode.get(address)
+        if self.faults is not None:
+            value = data_faults(self.faults, "isa-bus", value, t, address=f"0x{address:03X}", read=False)
+            if not self._reaches(address, t):
+                target = None
+        if target is not None:
+            target.cycle_write(address, value, t)
+        self.writes += 1
+        self.writes_by_address[address] = self.writes_by_address.get(address, 0) + 1
+        self.trace.cycle(t, address, value, False)
+
+    def end_quantum(self, t1: int, status: dict | None = None) -> None:
+        for target in self.targets:
+            target.end_quantum(t1, status)
+
+    def _reaches(self, address: int, t: int) -> bool:
+        """False when the cycle never gets to a board: `drop-cycle`, or the board `unplug`ged."""
+        fs = self.faults
+        for lf in fs.on(self.board_of.get(address, ""), t):
+            fs.fired(lf, t, address=f"0x{address:03X}")
+            return False
+        for lf in fs.on("isa-bus", t):
+            if lf.fault.kind == "drop-cycle" and fs.hit(lf):
+                fs.fired(lf, t, address=f"0x{address:03X}")
+                return False
+        return True
+
+
+class RemoteBoard:
+    """A board on the other end of a bus channel: writes are posted, a read waits for its byte.
+
+    Posted writes are batched until a read, the end of the quantum or FLUSH_AT bytes; the end of
+    the quantum carries the controller's status on to the world (through the locomotion board)."""
+
+    FLUSH_AT = 60_000
+
+    def __init__(self, ch: Channel, posted: bool = True):
+        self.ch = ch
+        self.posted = posted             # False: each write waits for the board's acknowledgement
+        self.buf = bytearray()
+
+    def cycle_write(self, address: int, value: int, t: int) -> None:
+        self.buf += m.CYCLE.pack(m.CYCLE_WRITE, value, address, t)
+        if not self.posted:
+            self._send()
+            self.ch.recv()
+        elif len(self.buf) >= self.FLUSH_AT:
+            self._send()
+
+    def cycle_read(self, address: int, t: int) -> int:
+        self.buf += m.CYCLE.pack(m.CYCLE_READ, 0, address, t)
+        self._send()
+        return self.ch.recv()[0]
+
+    def end_quantum(self, t1: int, status: dict | None = None) -> None:
+        if not self.posted:
+            return
+        self.buf += m.end_quantum(t1, m.pack_json(status))
+        self._send()
+
+    def _send(self) -> None:
+        self.ch.send(bytes(self.buf))
+        self.buf.clear()

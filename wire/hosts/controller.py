@@ -1,0 +1,203 @@
+"""The controller process: the CMi586 CPU module (COM2 16550, ISA bus master) and the thesis program.
+
+The controller is not ticked by the world. `run_controller` runs its quanta on its own, as far
+ahead as its inputs allow (conservative lookahead): a quantum needs only the sonar frames of the
+quantum before, which the sonar board sends it directly and only in quanta where the board had an
+event due (the board's next event time, carried on each FRAMES message, says which); a bus read
+waits for the board's byte, and a light-board write for the world's LDR volts. Its status rides on
+its end-of-quantum record to the locomotion board and from there to the world.
+"""
+from __future__ import annotations
+
+import os
+import tty
+from pathlib import Path
+
+from emulators import platform as platform_mod
+from wire import messages as m
+from wire.busmaster import BusMaster
+from wire.channel import Channel, ChannelClosed
+from wire.events import EventSink
+from wire.faults import FaultSet
+from wire.sched import Scheduler
+from wire.trace import BusTrace, serial_line
+from wire.vcd import PinLog
+
+
+class ControllerHost:
+    """The CMi586 CPU module: COM2 16550, ISA bus master, and the thesis program on its kernel."""
+
+    name = "controller"
+
+    def __init__(self, cfg, room, out_dir: Path | None, targets: dict, line_in=None):
+        from controller.blackboard import Blackboard
+        from controller.kernel import Kernel
+        from controller import program
+        from emulators.chips.uart16550 import Uart16550
+        plat = platform_mod.load()
+        self.cfg = cfg
+        self.sched = Scheduler()
+        self.events = EventSink(self.sched, self.name)
+        self.line_in = line_in             # callable(n) -> n bytes read from the pty, or None
+        self.com2_base = plat["cpu"]["com2_base"]
+        self.uart = Uart16550(self.sched, self.events, clock_hz=plat["cpu"]["com2_clock_hz"],
+                              on_rx_char=self._rx_char)
+        trace_on = cfg.trace and out_dir is not None
+        self.bus_trace = BusTrace(out_dir / f"bus.{cfg.bus_format}" if trace_on else None)
+        self.serial_log = open(out_dir / "serial.log", "w") if trace_on else None
+        self.pins = PinLog(self.sched, enabled=trace_on and cfg.vcd, prefix="controller.com2.")
+        self.faults = FaultSet.from_config(cfg, self.events)
+        self._uart_faults = [lf for lf in self.faults.live.get("sonar-serial", ())
+                             if lf.fault.kind in ("break", "baud-drift")]
+        self._line_t = 0
+        self.bus = BusMaster(targets, self.bus_trace, plat, self.faults)
+        self.packets: list[tuple] = []
+        self.line_bytes = 0
+        self.bb = Blackboard()
+        self.bb.report = self.events
+        self.bb.on_packet = self._packet
+        self.kernel = Kernel(self, tick_hz=200, io_cycle_ns=plat["isa"]["cycle_ns"])
+        params = {"seed": cfg.seed, "out_dir": str(out_dir) if out_dir else None, "dest": cfg.dest,
+                  "map": cfg.map_path, "defuzz": cfg.defuzz,
+                  # the robot is told where it starts and where to go, as the thesis's operator did
+                  "target": cfg.target or room.target, "start": cfg.start or room.start,
+                  **cfg.extra}                  # behaviour options for experiments (e.g. fuzzy_rules)
+        self.kernel.start(lambda k: program.main(k, self.bb, cfg.mission, params))
+        self._behaviour = None
+        self._result_sent = False
+
+    # the port space the program sees through inportb/outportb
+    def inportb(self, port: int, t: int) -> int:
+        port &= 0x3FF
+        if self.com2_base <= port < self.com2_base + 8:
+            self.sched.run_until(t)
+            return self.uart.read(port - self.com2_base)
+        return self.bus.read(port, t)
+
+    def outportb(self, port: int, value: int, t: int) -> None:
+        port &= 0x3FF
+        value &= 0xFF
+        if self.com2_base <= port < self.com2_base + 8:
+            self.sched.run_until(t)
+            self.uart.write(port - self.com2_base, value)
+        else:
+            self.bus.write(port, value, t)
+
+    def _rx_char(self, t: int, byte: int, errors) -> None:
+        if self.serial_log is not None and errors:
+            self.serial_log.write(serial_line(t, byte, "rx " + ",".join(sorted(errors))))
+
+    def _packet(self, t_s: float, distances) -> None:
+        self.packets.append((round(t_s, 6), *list(distances)[:9]))
+
+    def begin(self, t0: int, frames: list[tuple[int, int, int]]) -> None:
+        self.sched.run_until(t0)
+        if frames and self.line_in is not None:
+            data = self.line_in(len(frames))
+            frames = [(t, bit, b) for (t, bit, _), b in zip(frames, data)]
+        if self._uart_faults:
+            self._breaks(t0)
+        for t, bit, byte in frames:
+            self.line_bytes += 1
+            if self.serial_log is not None:
+                self.serial_log.write(serial_line(t, byte))
+            bit = self._drift(t, bit) if self._uart_faults else bit
+            if self.pins.enabled:
+                self.pins.frame("SIN", t, bit, byte)
+            self.uart.rx_frame(t, byte, bit)
+
+    def _drift(self, t: int, bit_ns: int) -> int:
+        """`baud-drift`: the board's bit clock is off by `percent`; the 16550 samples on its own."""
+        for lf in self.faults.on("sonar-serial", t):
+            if lf.fault.kind == "baud-drift":
+                self.faults.fired(lf, t, bit_ns=bit_ns)
+                return int(round(bit_ns * (1 + lf.fault.percent / 100)))
+        return bit_ns
+
+    def _breaks(self, t0: int) -> None:
+        """`break`: SIN held at space over the whole window, given to the 16550 with the frames of
+        the quantum where it begins (it decides a quantum behind the line, as for every frame)."""
+        for lf in self._uart_faults:
+            f = lf.fault
+            start = f.start_ns
+            if f.kind == "break" and self._line_t <= start < t0:
+                self.uart.line_break(start, f.end_ns - start)
+                self.faults.fired(lf, start, duration_s=f.duration)
+        self._line_t = t0
+
+    def run(self, t1: int) -> dict:
+        """The kernel to t1, then the quantum ended on every board with the quantum's status
+        (for the world: the behaviour for its trajectory, the mission's result to stop on)."""
+        self.kernel.run_until(t1)
+        self.sched.run_until(t1)
+        status = self.status()
+        self.bus.end_quantum(t1, status)
+        self.bus_trace.flush()
+        return status
+
+    def status(self) -> dict:
+        st = {}
+        if self.bb.active_behaviour != self._behaviour:
+            self._behaviour = st["behaviour"] = self.bb.active_behaviour
+        if self.bb.mission_result is not None and not self._result_sent:
+            self._result_sent = True
+            st["result"] = list(self.bb.mission_result)
+        return st
+
+    def stats(self) -> dict:
+        rejected = self.events.counts.get("packet-rejected", 0)
+        by_addr = {f"0x{a:03X}": n for a, n in sorted(self.bus.writes_by_address.items())}
+        return {"reads": self.bus.reads, "writes": self.bus.writes, "writes_by_address": by_addr,
+                "line_bytes": self.line_bytes,
+                "packets_accepted": len(self.packets), "packets_rejected": rejected,
+                "map": self.bb.map_nodes(), "navigation": self.bb.navigation,
+                "mission_result": list(self.bb.mission_result) if self.bb.mission_result else None,
+                "uart_protocol_events": self.events.counts.get("protocol", 0),
+                "faults": self.faults.counts()}
+
+    def write_files(self, out: Path) -> None:
+        self.bus_trace.close()
+        if self.serial_log is not None:
+            self.serial_log.close()
+            self.serial_log = None
+        with open(out / "sonar.csv", "w") as fh:
+            fh.write("t," + ",".join(f"d{i}" for i in range(9)) + "\n")
+            for row in self.packets:
+                fh.write(",".join(str(v) for v in row) + "\n")
+
+
+def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg) -> None:
+    """Quanta 0, 1, ... until the limit or the mission's result (the world stops at the same
+    quantum: it sees the result on the same quantum's status), then wait for the world's STOP."""
+    q, limit = cfg.quantum_ns, cfg.limit_ns
+    t, sonar_next, line = 0, 0, []
+    while t < limit:
+        t1 = t + q
+        host.begin(t, line)
+        status = host.run(t1)
+        if status and "result" in status:
+            break
+        line = []
+        if sonar_next is not None and sonar_next < t1:    # the board ran this quantum: its frames
+            t_frames, sonar_next, line = m.parse_sonar_frames(frames.recv())
+            if t_frames != t1:
+                raise ChannelClosed(f"sonar frames for {t_frames} ns in the quantum ending {t1} ns")
+        t = t1
+    while world.recv()[:1] != m.STOP:
+        pass
+
+
+def open_line_client(path: str) -> int:
+    fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
+    tty.setraw(fd)
+    return fd
+
+
+def read_exactly(fd: int, n: int) -> bytes:
+    out = bytearray()
+    while len(out) < n:
+        chunk = os.read(fd, n - len(out))
+        if not chunk:
+            raise ChannelClosed("sonar line")
+        out += chunk
+    return bytes(out)

@@ -1,0 +1,75 @@
+"""The locomotion board process: two 8255s and two HCTL-1100s (emulators/boards/locomotion.py).
+
+`run_locomotion` alternates with the world every quantum: the world's encoder counts of the
+quantum, then the controller's cycles up to its END, then PWM/SIGN back to the world.
+"""
+from __future__ import annotations
+
+from wire import messages as m
+from wire.channel import Channel
+from wire.hosts.board import BoardHost, serve_bus_quantum
+from wire.sched import MS
+
+ENCODER_STEP_NS = MS           # the encoders reach the HCTLs at this resolution (the world's ms)
+
+
+class LocomotionHost(BoardHost):
+    name = "locomotion-board"
+    pin_scope = "locomotion."
+
+    PORT_WIRES = {"ppi1-porta": ("ppi1", "A"), "ppi1-portb": ("ppi1", "B"),
+                  "ppi1-portc": ("ppi1", "C"), "ppi2-portc": ("ppi2", "C")}
+
+    def __init__(self, cfg):
+        super().__init__(cfg)
+        for wire, (ppi, port) in self.PORT_WIRES.items():
+            for lf in self.faults.live.get(wire, ()):
+                self._schedule_stuck(lf, ppi, port)
+        self.board.on_line_fault = self._line_fault_fired
+
+    def _make_board(self):
+        from emulators.boards.locomotion import LocomotionBoard
+        return LocomotionBoard(self.sched, self.events, on_pin=self.pins.log if self.pins.enabled else None)
+
+    def _schedule_stuck(self, lf, ppi: str, port: str) -> None:
+        """A `stuck-bit` on a port line: the net is held from `start` to the end of its window."""
+        f = lf.fault
+        self.sched.schedule_at(f.start_ns, lambda: self.board.stick(ppi, port, f.bit, f.value))
+        if f.end_ns is not None:
+            self.sched.schedule_at(f.end_ns, lambda: self.board.unstick(ppi, port, f.bit))
+
+    def _line_fault_fired(self, wire: str, before: int, after: int) -> None:
+        for lf in self.faults.on(wire, self.sched.now):
+            if (before ^ after) >> lf.fault.bit & 1:
+                self.faults.fired(lf, self.sched.now, before=before, line=after)
+
+    def begin(self, t0: int, payload: bytes) -> None:
+        """The world has already stepped this quantum: its counts at t0, t0 + 1 ms, ... reach the
+        encoder inputs at those times, so the HCTLs' 4.096 ms samples see the wheels exactly."""
+        self.sched.run_until(t0)
+        for i in range(0, len(payload) - m.COUNTS.size, m.COUNTS.size):
+            left, right = m.COUNTS.unpack_from(payload, i)
+            self.sched.schedule_at(t0 + (i // m.COUNTS.size) * ENCODER_STEP_NS,
+                                   lambda l=left, r=right: self.board.set_encoders(l, r))
+        self.sched.run_until(t0)
+
+    def done(self) -> bytes:
+        """PWM/SIGN for the world; an unplugged board drives nothing (counted by the bus master)."""
+        out = self.board.motor_outputs()
+        if self.faults.on("board-locomotion", self.sched.now):
+            return m.MOTORS.pack(0, out["left"][1], 0, out["right"][1])
+        return m.MOTORS.pack(*out["left"], *out["right"])
+
+
+def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel) -> None:
+    """Per quantum: the world's TICK (encoder counts), the controller's cycles up to its END
+    (usually already waiting: the controller runs ahead), then DONE with PWM/SIGN and the
+    controller's status for the world."""
+    while True:
+        msg = tick.recv()
+        if msg[:1] == m.STOP:
+            return
+        t0, _, encoders = m.parse_tick(msg)
+        host.begin(t0, encoders)
+        status = serve_bus_quantum(host, bus)
+        tick.send(m.loco_done(host.done(), status))

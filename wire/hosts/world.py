@@ -1,0 +1,262 @@
+"""The world process: room, robot body, motors, encoders, sonar acoustics, light; the virtual clock.
+
+`WorldHost` holds the pymunk world; `run_world` is its process loop (`wire.proc world`), the one
+authority for virtual time: it alone decides when a quantum begins (README, *Virtual time*).
+"""
+from __future__ import annotations
+
+import json
+import select
+import sys
+import time
+from pathlib import Path
+
+from wire import messages as m
+from wire.channel import Channel, ChannelClosed
+from wire.events import EventSink
+from wire.faults import FaultSet
+from wire.sched import MS, S
+
+TRAJECTORY_PERIOD_NS = 100 * MS
+ENCODER_STEP_NS = MS           # the encoders reach the HCTLs at this resolution
+
+
+class Clock:
+    """A bare virtual clock for hosts whose time is not a Scheduler's."""
+
+    def __init__(self):
+        self.now = 0
+
+
+class WorldHost:
+    name = "world"
+
+    def __init__(self, cfg, room):
+        from world.world import World
+        self.cfg = cfg
+        self.room = room
+        self.world = World(room, seed=cfg.seed, start=cfg.start, sensor7_deg=cfg.sensor7)
+        self.clock = Clock()
+        self.events = EventSink(self.clock, self.name)
+        self.faults = FaultSet.from_config(cfg, self.events)
+        self._slipped = [0, 0]              # encoder counts lost to `slip` faults, per wheel
+        self._slip = self.faults.wires("encoder-left", "encoder-right")
+        self.motors = ((0, 0), (0, 0))
+        self.behaviour = "none"
+        self.trajectory: list[tuple] = []
+        self.pings = 0
+        self.sonar_next: int | None = 0     # the sonar board's next event; it is ticked only then
+        self._counts = [self.world.encoder_counts()]
+        self._sample(0)
+
+    def encoders(self) -> bytes:
+        """The encoder counts of the quantum just stepped: at t0, then after each physics ms."""
+        return b"".join(m.COUNTS.pack(*c) for c in self._counts)
+
+    def ldr(self) -> tuple[float, float]:
+        return self.world.ldr_volts()
+
+    def step(self, t0: int, t1: int) -> None:
+        """Physics t0 -> t1 with the PWM/SIGN of the previous quantum (the one quantum of latency
+        between the HCTLs and the motors), keeping the counts at every millisecond on the way."""
+        self.world.set_motor_inputs(*self._motor_faults(t0))
+        self._counts = [self._reported(self.world.encoder_counts())]
+        for t in range(t0, t1, ENCODER_STEP_NS):
+            before = self.world.encoder_counts() if self._slip else None
+            self.world.step(ENCODER_STEP_NS)
+            if self._slip:
+                self._slip_faults(t, before, self.world.encoder_counts())
+            self._counts.append(self._reported(self.world.encoder_counts()))
+        self.clock.now = t1
+        for ev in self.world.drain_events():
+            self.events(ev)
+        if t1 % TRAJECTORY_PERIOD_NS == 0:
+            self._sample(t1)
+
+    def _motor_faults(self, t: int) -> tuple:
+        """`stall`: the motor gets no drive (its PWM reaches it as 0) while the fault lasts."""
+        motors = list(self.motors)
+        for side, wire in enumerate(("motor-left", "motor-right")):
+            for lf in self.faults.on(wire, t):
+                if motors[side][0]:
+                    self.faults.fired(lf, t, pwm=motors[side][0])
+                motors[side] = (0, motors[side][1])
+        return motors
+
+    def _slip_faults(self, t: int, before, counts) -> None:
+        """`slip`: in a slipping millisecond the wheel's count does not advance."""
+        for side, wire in enumerate(("encoder-left", "encoder-right")):
+            moved = counts[side] - before[side]
+            for lf in self.faults.on(wire, t):
+                if moved and self.faults.hit(lf):
+                    self._slipped[side] += moved
+                    self.faults.fired(lf, t, counts_lost=moved)
+                    break
+
+    def _reported(self, counts) -> tuple[int, int]:
+        """The counts the encoders give the HCTLs (less what slipped)."""
+        return counts[0] - self._slipped[0], counts[1] - self._slipped[1]
+
+    def _sample(self, t: int) -> None:
+        x, y, h = self.world.pose()
+        h = (h + 180.0) % 360.0 - 180.0
+        self.trajectory.append((t / S, x, y, h, self.behaviour))
+
+    def ping(self, indices: list[int]) -> list[list[int]]:
+        self.pings += 1
+        echoes = self.world.ping(list(indices))
+        live = self.faults.on("sonar-echo", self.clock.now)
+        return self._echo_faults(live, indices, echoes) if live else echoes
+
+    def _echo_faults(self, live, indices, echoes) -> list[list[int]]:
+        """Echo faults, each reading drawn once per fault: what each receiver hears instead."""
+        out = [list(e) for e in echoes]
+        for lf in live:
+            act = self.ECHO_FAULTS[lf.fault.kind]
+            for k, transducer in enumerate(indices):
+                if self.faults.hit(lf):
+                    out[k] = act(self, lf, k, transducer, indices, echoes, out[k])
+        return out
+
+    def _no_echo(self, lf, k, transducer, indices, echoes, heard) -> list[int]:
+        """The module hears nothing this ping."""
+        self.faults.fired(lf, self.clock.now, transducer=transducer)
+        return []
+
+    def _crosstalk(self, lf, k, transducer, indices, echoes, heard) -> list[int]:
+        """The module also hears the first echo of another transducer fired with it."""
+        others = [j for j in range(len(indices)) if j != k and echoes[j]]
+        if not others:
+            return heard
+        j = others[int(lf.rng.integers(0, len(others)))]
+        self.faults.fired(lf, self.clock.now, transducer=transducer, from_transducer=indices[j])
+        return sorted(heard + [echoes[j][0]])
+
+    def _ghost(self, lf, k, transducer, indices, echoes, heard) -> list[int]:
+        """An extra echo from nothing at range_m (or a random range)."""
+        r = lf.fault.range_m or float(lf.rng.uniform(0.15, 1.5))
+        self.faults.fired(lf, self.clock.now, transducer=transducer, range_m=round(r, 3))
+        return sorted(heard + [int(2.0 * r / self.world.acoustics.c * 1e9)])
+
+    ECHO_FAULTS = {"no-echo": _no_echo, "crosstalk": _crosstalk, "ghost": _ghost}
+
+    def sonar_due(self, t1: int) -> bool:
+        """Does the sonar board have an event before t1? (A stalled board never does.)"""
+        return self.sonar_next is not None and self.sonar_next < t1
+
+    def sonar_done(self, payload: bytes) -> None:
+        """Records when the sonar board next needs a quantum (its frames go to the controller)."""
+        nxt = m.NEXT.unpack_from(payload)[0]
+        self.sonar_next = None if nxt < 0 else nxt
+
+    def motors_done(self, payload: bytes) -> None:
+        dl, sl, dr, sr = m.MOTORS.unpack(payload)
+        self.motors = ((dl, sl), (dr, sr))
+
+    def controller_done(self, status: dict | None) -> dict | None:
+        if status and "behaviour" in status:
+            self.behaviour = status["behaviour"]
+        return status
+
+    def stats(self) -> dict:
+        x, y, h = self.world.pose()
+        return {"collisions": self.world.collisions,
+                "distance_travelled_m": round(self.world.distance_travelled_m, 4),
+                "final_pose": [round(x, 4), round(y, 4), round(h, 2)], "pings": self.pings,
+                "faults": self.faults.counts()}
+
+    def write_files(self, out: Path) -> None:
+        with open(out / "trajectory.csv", "w") as fh:
+            fh.write("t,x,y,heading_deg,behaviour\n")
+            for t, x, y, h, b in self.trajectory:
+                fh.write(f"{t:.1f},{x:.4f},{y:.4f},{h:.2f},{b}\n")
+
+
+# --------------------------------------------------------------------------------------- loop
+class Pacer:
+    """`SPEED` > 0: keeps virtual time at `speed` x the wall clock since the start, catching up
+    after a stall (the schedule is absolute, so a late quantum makes the next ones run at once).
+    Pacing only: nothing in a run's behaviour reads the clock."""
+
+    def __init__(self, speed: float):
+        self.speed = speed
+        self.wall0 = time.monotonic()
+
+    def wait(self, t_ns: int) -> None:
+        if self.speed > 0:
+            ahead = t_ns / S / self.speed - (time.monotonic() - self.wall0)
+            if ahead > 0:
+                time.sleep(ahead)
+
+    def rtf(self, t_ns: int) -> float:
+        return (t_ns / S) / max(1e-9, time.monotonic() - self.wall0)
+
+
+def run_world(host: WorldHost, chans: dict[str, Channel], cfg) -> None:
+    """Per quantum: tick the sonar board if it has an event due, step the physics, hand the
+    locomotion board its encoder counts, then answer pings and LDR queries until the board (and the
+    sonar board, when ticked) report DONE. The controller is not ticked: it runs ahead on its own
+    (wire/hosts/controller.py) and its status reaches the world on the locomotion board's DONE."""
+    limit, q = cfg.limit_ns, cfg.quantum_ns
+    loco, sonar = chans["locomotion-board"], chans["sonar-board"]
+    by_fd = {ch.fileno(): (name, ch) for name, ch in chans.items() if name != "controller"}
+    pacer, show = Pacer(cfg.speed), sys.stderr.isatty()
+    held: list[tuple[int, Channel]] = []          # LDR queries from a quantum the world has not stepped
+    t, stop = 0, "limit"
+    host.virtual_ns = 0
+    while t < limit:
+        pacer.wait(t)
+        t1 = t + q
+        pending = {"locomotion-board"}
+        if host.sonar_due(t1):
+            sonar.send(m.tick(t, t1))
+            pending.add("sonar-board")
+        host.step(t, t1)
+        loco.send(m.tick(t, t1, host.encoders()))
+        held = [(tq, ch) for tq, ch in held if not _answer_ldr(host, ch, tq, t1)]
+        while pending:
+            ready, _, _ = select.select(list(by_fd), [], [])
+            for fd in ready:
+                name, ch = by_fd[fd]
+                msg = ch.recv()
+                kind = msg[:1]
+                if kind == m.PING:
+                    ch.send(m.ECHO + json.dumps(host.ping(list(msg[1:]))).encode())
+                elif kind == m.LDR_QUERY:
+                    tq = m.parse_ldr_query(msg)
+                    if not _answer_ldr(host, ch, tq, t1):
+                        held.append((tq, ch))
+                elif name == "locomotion-board":
+                    pending.discard(name)
+                    motors, status = m.parse_loco_done(msg)
+                    host.motors_done(motors)
+                    status = host.controller_done(status)
+                    if status and "result" in status:
+                        stop = "mission"
+                else:
+                    pending.discard(name)
+                    host.sonar_done(msg[1:])
+        t = host.virtual_ns = t1
+        if show and t % S == 0:
+            sys.stderr.write(f"\r  t = {t / S:7.1f} s virtual   {pacer.rtf(t):6.1f}x real time   "
+                             f"behaviour {host.behaviour:<24}")
+            sys.stderr.flush()
+        if stop != "limit":
+            break
+    if show:
+        sys.stderr.write("\n")
+    host.stop = stop
+    for ch in chans.values():
+        try:
+            ch.send(m.STOP + stop.encode())
+        except ChannelClosed:
+            pass
+
+
+def _answer_ldr(host: WorldHost, ch: Channel, t_query: int, t1: int) -> bool:
+    """An LDR query is answered with the world as it is at the end of the query's quantum; one
+    from a quantum the world has not stepped yet (the controller runs ahead) waits for it."""
+    if t_query >= t1:
+        return False
+    ch.send(m.LDR.pack(*host.ldr()))
+    return True

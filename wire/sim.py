@@ -89,6 +89,7 @@ class Launcher:
                                         "room_path": self.cfg.room}))
         ticks = {n: Channel.pair(n) for n in NAMES[1:]}
         bus = {n: Channel.pair(n) for n in ("locomotion-board", "light-board")}
+        frames = Channel.pair("frames")            # sonar-board -> controller
         line_m, line_s = os.openpty()
         mon_m, mon_s = os.openpty()
         for fd in (line_s, mon_s):
@@ -96,12 +97,13 @@ class Launcher:
         self.line_path, self.monitor_path = os.ttyname(line_s), os.ttyname(mon_s)
         fds = {
             "world": {n: ticks[n][0].fileno() for n in NAMES[1:]},
-            "sonar-board": {"tick": ticks["sonar-board"][1].fileno(), "line": line_m,
+            "sonar-board": {"tick": ticks["sonar-board"][1].fileno(), "frames": frames[0].fileno(),
+                            "line": line_m,
                             "line_slave": line_s, "mon": mon_m, "mon_slave": mon_s},
             "locomotion-board": {"tick": ticks["locomotion-board"][1].fileno(),
                                  "bus": bus["locomotion-board"][1].fileno()},
             "light-board": {"tick": ticks["light-board"][1].fileno(), "bus": bus["light-board"][1].fileno()},
-            "controller": {"tick": ticks["controller"][1].fileno(),
+            "controller": {"tick": ticks["controller"][1].fileno(), "frames": frames[1].fileno(),
                            "bus-locomotion": bus["locomotion-board"][0].fileno(),
                            "bus-light": bus["light-board"][0].fileno()},
         }
@@ -111,7 +113,7 @@ class Launcher:
             if name == "controller":
                 cmd += ["--line", self.line_path]
             self.procs[name] = subprocess.Popen(cmd, pass_fds=list(fds[name].values()))
-        for ch in [*(c for pair in ticks.values() for c in pair), *(c for pair in bus.values() for c in pair)]:
+        for ch in [*(c for pair in [*ticks.values(), *bus.values(), frames] for c in pair)]:
             ch.close()
         for fd in (line_m, line_s, mon_m, mon_s):
             os.close(fd)

@@ -533,3 +533,76 @@ def test_configuration_mistakes_raise():
         u.rx_frame(0, 0x41, BIT_2400, data_bits=9)
     with pytest.raises(ValueError):
         u.line_break(0, 0)
+
+
+# ---- a long generated stream against the reference model's recorded outputs ----------------------
+def _stream_digest(seed: int, steps: int = 2500, **kw) -> str:
+    """Random register reads/writes/peeks, frames at several bauds and formats (delivered up to
+    3 ms late), breaks, modem pins and resets; every read value, IRQ edge, received and sent
+    byte, snapshot and event, hashed."""
+    import hashlib
+    import json
+    import random
+    rng = random.Random(seed)
+    sched = Scheduler()
+    events = EventSink(sched, "controller")
+    out = []
+    u = Uart16550(sched, events, on_intr=lambda t, v: out.append(("irq", t, v)),
+                  on_rx_char=lambda t, b, e: out.append(("rx", t, b, sorted(e))),
+                  on_tx=lambda t, b: out.append(("tx", t, b)), **kw)
+    line_t = 0
+    for _ in range(steps):
+        sched.run_until(sched.now + rng.choice((0, 1_000, 50_000, 400_000, 2_000_000)))
+        op = rng.random()
+        if op < 0.30:
+            bit = rng.choice((416_667, 416_667, 208_333, 833_333, 104_167))
+            fmt = rng.choice(((8, "N", 1), (8, "N", 1), (7, "E", 1), (8, "O", 2), (5, "M", 1.5),
+                              (6, "S", 1)))
+            t0 = max(line_t, sched.now - rng.choice((0, 500_000, 1_500_000, 3_000_000)))
+            u.rx_frame(t0, rng.randrange(256), bit, *fmt)
+            line_t = t0 + 12 * bit
+        elif op < 0.32:
+            t0 = max(line_t, sched.now - 1_000_000)
+            dur = rng.choice((1_000_000, 6_000_000, 30_000))
+            u.line_break(t0, dur)
+            line_t = t0 + dur
+        elif op < 0.62:
+            off = rng.choice((5, 5, 0, 0, 2, 6, 1, 3, 4, 7))
+            out.append(("r", off, u.read(off), sched.now))
+        elif op < 0.66:
+            off = rng.randrange(8)
+            out.append(("p", off, u.peek(off)))
+        elif op < 0.955:
+            off = rng.choice((0, 0, 1, 2, 3, 3, 4, 5, 6, 7))
+            val = {3: rng.choice((0x03, 0x03, 0x83, 0x80, 0x1A, 0x0B, 0x2B, 0x3B, 0x04, 0x07, 0x43)),
+                   2: rng.choice((0xC7, 0x07, 0x01, 0x41, 0x81, 0x00, 0x0E, 0x09)),
+                   1: rng.choice((0x00, 0x0F, 0x01, 0x02, 0x04, 0x08, 0x05)),
+                   4: rng.choice((0x0B, 0x1B, 0x03, 0x00, 0x1F, 0x10))}.get(off, rng.randrange(256))
+            if off == 0 and u.snapshot()["regs"]["LCR"] & 0x80:
+                val = rng.choice((0x30, 0x18, 0x0C, 0x60, 0x00))
+            if off == 1 and u.snapshot()["regs"]["LCR"] & 0x80:
+                val = rng.choice((0x00, 0x00, 0x01))
+            u.write(off, val)
+            out.append(("w", off, val, sched.now))
+        elif op < 0.995:
+            u.set_modem_inputs(**{rng.choice(("cts", "dsr", "ri", "dcd")): rng.random() < 0.5})
+        else:
+            u.reset()
+        if rng.random() < 0.05:
+            out.append(("snap", sorted(u.snapshot().items(), key=str)))
+    sched.run_until(sched.now + 50_000_000)
+    out.append(("snap", sorted(u.snapshot().items(), key=str)))
+    out.append(("events", events.events))
+    return hashlib.sha256(json.dumps(out, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# Recorded from the IntFlag model at af068d3, before the plain-int hot paths: same LSR/IIR/MSR
+# values, same bytes and times, same events, for the 16550, the 16450 and the other policies.
+@pytest.mark.parametrize("seed, kw, expected", [
+    (1, {}, "aad834e308189245"),
+    (2, {}, "91ae0412fca64830"),
+    (3, dict(fifo_depth=1), "344a3a8442ef919c"),
+    (4, dict(rbr_empty="zero", divisor_zero="65536", thr_full="drop"), "9c476aea700f45ad"),
+])
+def test_generated_stream_gives_the_reference_models_outputs(seed, kw, expected):
+    assert _stream_digest(seed, **kw) == expected

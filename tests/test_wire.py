@@ -117,7 +117,12 @@ def test_python_can_tool_attaches_to_a_live_bus_as_passive_monitor(tmp_path):
 
 def test_fast_asc_lines_match_python_cans_own(tmp_path):
     from wire.trace import VirtualTimeASCWriter, cycle_message
-    cycles = [(1_234_567_000, 0x300, 0xFD, False), (99_000_001_000, 0x30A, 0x05, True)]
+    # repeated (address, value, direction) triples (the writer formats each once), a time that is
+    # not a whole microsecond, times past 100 s and 1000 s
+    cycles = [(1_234_567_000, 0x300, 0xFD, False), (99_000_001_000, 0x30A, 0x05, True),
+              (99_000_002_000, 0x300, 0xFD, False), (99_000_002_500, 0x30A, 0x05, True),
+              (0, 0x2F8, 0x00, False), (123_456_789_999, 0x30A, 0x05, False),
+              (1_234_000_000_000, 0x300, 0xFD, False)]
     fast, slow = tmp_path / "fast.asc", tmp_path / "slow.asc"
     w = VirtualTimeASCWriter(str(fast))
     w.log_cycles(cycles)

@@ -35,11 +35,19 @@ class VirtualTimeASCWriter(ASCWriter):
     def __init__(self, file, channel: int = 0, **kwargs):
         super().__init__(file, channel=channel, **kwargs)
         self.log_event("timestamps: virtual seconds since power-on", timestamp=0.0)
-
+        # Everything after the timestamp depends on (address, value, direction) alone, and a run
+        # uses a few hundred of them: each is formatted once. (~2x cheaper per line.)
+        self._tails: dict[tuple[int, int, bool], str] = {}
 
     def log_cycles(self, cycles) -> None:
-        self.file.write("".join(
-            f"{t / 1e9: 9.6f} 1  {a:<15X} {'Rx' if r else 'Tx':<4} d 1 {v:02X}\n" for t, a, v, r in cycles))
+        tail = self._tails.get
+        self.file.write("".join(["% 9.6f%s" % (t / 1e9, tail((a, v, r)) or self._tail(a, v, r))
+                                 for t, a, v, r in cycles]))
+
+    def _tail(self, address: int, value: int, is_read: bool) -> str:
+        text = f" 1  {address:<15X} {'Rx' if is_read else 'Tx':<4} d 1 {value:02X}\n"
+        self._tails[(address, value, is_read)] = text
+        return text
 
 
 def open_bus_writer(path: Path):

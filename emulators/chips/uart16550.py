@@ -32,6 +32,10 @@ Line delivery: frames arrive in time order, possibly ms after they began. The wa
 end of the latest delivered frame is final; beyond it the receiver waits until `line_latency_ns`
 after the sample point (or the next delivery) before it decides. Decoded history is dropped.
 
+Implementation: the IntEnum/IntFlag classes are the register description; the state and the hot
+paths (LSR poll, RBR read, every received character) use plain-int copies of their bits, the
+DLAB bank selector is flattened to per-DLAB tables, and each LCR framing is decoded once.
+
 Not modelled: DMA mode pins (FCR bit 3 is stored only), RXRDY/TXRDY, the 2-of-3 majority some
 UARTs take (single-sample), the up-to-one-bit delay between a THR write and the start bit (the
 byte enters the TSR at once, as QEMU does), LCR Break on the line (stored only), and a divisor or
@@ -42,6 +46,7 @@ from __future__ import annotations
 from bisect import bisect_left, bisect_right
 from collections import deque
 from enum import Enum, IntEnum, IntFlag
+from itertools import islice
 
 CLOCK_HZ = 1_843_200            # the PC's 1.8432 MHz baud crystal
 OVERSAMPLE = 16                 # 16x receiver clock (§2.11)
@@ -90,6 +95,12 @@ for _off, _rw in ((Reg.IIR, (Port.IIR, Port.FCR)), (Reg.LCR, (Port.LCR, Port.LCR
                   (Reg.MCR, (Port.MCR, Port.MCR)), (Reg.LSR, (Port.LSR, Port.LSR)),
                   (Reg.MSR, (Port.MSR, Port.MSR)), (Reg.SCR, (Port.SCR, Port.SCR))):
     _BANK[(_off, 0)] = _BANK[(_off, 1)] = _rw
+
+
+def _by_dlab_and_offset(handlers: dict, side: int) -> tuple:
+    """_BANK flattened for the bus path: [DLAB][offset] -> the handler of the register selected
+    (side 0 = read, 1 = write), so an access is two tuple indexings instead of an enum lookup."""
+    return tuple(tuple(handlers[_BANK[(off, dlab)][side]] for off in range(8)) for dlab in (0, 1))
 
 
 class Ier(IntFlag):
@@ -166,6 +177,25 @@ class Msr(IntFlag):
     DCD = 0x80
 
 
+# Plain-int copies for the hot paths (an LSR poll every 5 ms, every RBR read, every received
+# character): an IntFlag operand sends each `&` / `|` through the enum machinery (about 25x slower
+# than int & int in Python 3.11) and `Lsr(0)` is a class call. The classes above stay the register
+# description; the state below holds plain ints.
+_DR, _OE, _PE, _FE, _BI = int(Lsr.DR), int(Lsr.OE), int(Lsr.PE), int(Lsr.FE), int(Lsr.BI)
+_THRE, _TEMT, _RXFE = int(Lsr.THRE), int(Lsr.TEMT), int(Lsr.RXFE)
+_CHAR_ERRORS = _PE | _FE | _BI                      # carried with each character in the RX FIFO
+_ERBFI, _ETBEI, _ELSI, _EDSSI = int(Ier.ERBFI), int(Ier.ETBEI), int(Ier.ELSI), int(Ier.EDSSI)
+_FIFOE, _RX_CLEAR, _TX_CLEAR = int(Fcr.FIFOE), int(Fcr.RX_CLEAR), int(Fcr.TX_CLEAR)
+_FCR_KEPT = int(Fcr.FIFOE | Fcr.DMA | Fcr.TRIGGER)  # the FCR bits the chip holds
+_FCR_TRIGGER = int(Fcr.TRIGGER)
+_WLS, _STB, _PEN, _EPS, _STICK = (int(Lcr.WLS), int(Lcr.STB), int(Lcr.PEN), int(Lcr.EPS),
+                                  int(Lcr.STICK))
+_LCR_FORMAT, _DLAB_SHIFT = int(LCR_FORMAT), int(Lcr.DLAB).bit_length() - 1
+_DTR, _RTS, _LOOP = int(Mcr.DTR), int(Mcr.RTS), int(Mcr.LOOP)
+_CTS, _DSR, _RI, _DCD = int(Msr.CTS), int(Msr.DSR), int(Msr.RI), int(Msr.DCD)
+_DCTS, _DDSR, _TERI, _DDCD = int(Msr.DCTS), int(Msr.DDSR), int(Msr.TERI), int(Msr.DDCD)
+
+
 class RbrEmpty(str, Enum):
     """Policy: RBR read with no character (the datasheet leaves the value open)."""
     LAST = "last"           # the RBR latch still holds the last character (default)
@@ -190,24 +220,72 @@ class _Rx(Enum):
     WAIT_MARK = "wait-mark"     # after a break: no start bit until the line returns to mark
 
 
-_ERROR_EVENTS = ((Lsr.BI, "BI", "break"), (Lsr.FE, "FE", "framing-error"),
-                 (Lsr.PE, "PE", "parity-error"), (Lsr.OE, "OE", "overrun"))
+_ERROR_EVENTS = ((_BI, "BI", "break"), (_FE, "FE", "framing-error"),
+                 (_PE, "PE", "parity-error"), (_OE, "OE", "overrun"))
 
 
 def _ceil_div(a: int, b: int) -> int:
     return -(-a // b)
 
 
+def _decode_format(lcr: int) -> tuple[int, str, int]:
+    """(data bits, parity letter, stop bits in halves) from LCR (§2.3)."""
+    n = 5 + (lcr & _WLS)
+    if not lcr & _PEN:
+        parity = "N"
+    elif lcr & _STICK:
+        parity = "S" if lcr & _EPS else "M"
+    else:
+        parity = "E" if lcr & _EPS else "O"
+    stop = (3 if n == 5 else 4) if lcr & _STB else 2
+    return n, parity, stop
+
+
+# LSR's framing bits are 5 of its low 6: every format decoded once, looked up by `lcr & LCR_FORMAT`
+_FORMATS = tuple(_decode_format(lcr) for lcr in range(_LCR_FORMAT + 1))
+_CHAR_HALF_BITS = tuple(2 * (1 + n + (parity != "N")) + stop for n, parity, stop in _FORMATS)
+
+
 def parity_bit(byte: int, data_bits: int, parity: str) -> int | None:
     """The parity bit a transmitter sends for `byte` (None for no parity)."""
+    if parity == "N":
+        return None
     ones = bin(byte & ((1 << data_bits) - 1)).count("1")
-    return {"N": None, "O": 1 - ones % 2, "E": ones % 2, "M": 1, "S": 0}[parity]
+    return {"O": 1 - ones % 2, "E": ones % 2, "M": 1, "S": 0}[parity]
 
 
 def frame_levels(byte: int, data_bits: int, parity: str) -> list[int]:
     """Start, data (LSB first) and parity bit levels of one frame; the stop bits are mark."""
     p = parity_bit(byte, data_bits, parity)
     return [0] + [(byte >> i) & 1 for i in range(data_bits)] + ([] if p is None else [p])
+
+
+def space_runs(levels: list[int]) -> tuple[tuple[int, int], ...]:
+    """The runs of 0 in `levels` as (first bit, bit after the run)."""
+    runs, k = [], 0
+    while k < len(levels):
+        if levels[k]:
+            k += 1
+            continue
+        j = k
+        while j < len(levels) and not levels[j]:
+            j += 1
+        runs.append((k, j))
+        k = j
+    return tuple(runs)
+
+
+_FRAME_RUNS: dict[tuple[int, int, str], tuple[tuple[tuple[int, int], ...], int]] = {}
+
+
+def _frame_runs(byte: int, data_bits: int, parity: str) -> tuple[tuple[tuple[int, int], ...], int]:
+    """(space runs, number of start/data/parity bits) of a frame; each frame worked out once."""
+    key = (byte, data_bits, parity)
+    runs = _FRAME_RUNS.get(key)
+    if runs is None:
+        levels = frame_levels(byte, data_bits, parity)
+        runs = _FRAME_RUNS[key] = (space_runs(levels), len(levels))
+    return runs
 
 
 class _Line:
@@ -231,16 +309,8 @@ class _Line:
 
     def add_bits(self, t0: int, levels: list[int], edge) -> None:
         """A frame: bit k spans [t0 + edge(k), t0 + edge(k+1)); its runs of 0 become space."""
-        k = 0
-        while k < len(levels):
-            if levels[k]:
-                k += 1
-                continue
-            j = k
-            while j < len(levels) and not levels[j]:
-                j += 1
+        for k, j in space_runs(levels):
             self.add_space(t0 + edge(k), t0 + edge(j))
-            k = j
 
     def deliver(self, end: int) -> None:
         self.horizon = max(self.horizon, end)
@@ -309,6 +379,7 @@ class Uart16550:
         # not touched by Master Reset (§2.10: random at power-up; zero here, deterministically)
         self._dll = 0
         self._dlm = 0
+        self._eff_div = self._effective(0)  # derived from DLL/DLM, set where they are written
         self._scr = 0
         self._rbr = 0                           # the RBR latch: the last character read
         self._t_baud = sched.now                # baud generator (16x ticks) restarted here
@@ -321,14 +392,14 @@ class Uart16550:
 
     # ---- surface ------------------------------------------------------------------------------
     def read(self, offset: int) -> int:
-        return self._READ[self._select(offset)[0]](self, True)
+        return self._READ_BANKS[self._lcr >> _DLAB_SHIFT][offset & 7](self, True)
 
     def peek(self, offset: int) -> int:
         """What `read` would return, with no side effect."""
-        return self._READ[self._select(offset)[0]](self, False)
+        return self._READ_BANKS[self._lcr >> _DLAB_SHIFT][offset & 7](self, False)
 
     def write(self, offset: int, value: int) -> None:
-        self._WRITE[self._select(offset)[1]](self, int(value) & 0xFF)
+        self._WRITE_BANKS[self._lcr >> _DLAB_SHIFT][offset & 7](self, int(value) & 0xFF)
 
     def reset(self) -> None:
         """Master Reset (§2.10): IER/FCR/LCR/MCR 0, IIR 0x01, LSR 0x60, MSR deltas 0, FIFOs empty."""
@@ -339,16 +410,16 @@ class Uart16550:
         self._fcr = 0
         self._lcr = 0
         self._mcr = 0
-        self._rx_fifo: deque[tuple[int, Lsr]] = deque()   # (byte, PE/FE/BI of that byte)
+        self._rx_fifo: deque[tuple[int, int]] = deque()   # (byte, PE/FE/BI of that byte)
         self._tx_fifo: deque[int] = deque()
         self._tsr_busy = False
-        self._lsr_err = Lsr(0)          # OE/PE/FE/BI latched until an LSR read
+        self._lsr_err = 0               # OE/PE/FE/BI latched until an LSR read
         self._rxfe = False              # LSR bit 7 latch (FIFO mode)
         self._thr_ipending = False      # THRE interrupt latch (cleared by IIR read or THR write)
         self._timeout_pending = False
         self._msr_in = self._modem_inputs()
-        self._msr_delta = Msr(0)
-        self._pending: deque[tuple[int, int, Lsr]] = deque()   # decoded, awaiting stop time
+        self._msr_delta = 0
+        self._pending: deque[tuple[int, int, int]] = deque()   # decoded, awaiting stop time
         self._rx_state = _Rx.HUNT
         self._rx_pos = self.sched.now   # the receiver has decided the line up to here
         self._resync_tick = 0           # RESYNC: the 16x tick at which the bad stop bit was seen
@@ -384,7 +455,7 @@ class Uart16550:
 
     def set_modem_inputs(self, *, cts=None, dsr=None, ri=None, dcd=None) -> None:
         """Drive the modem-status input pins (True = asserted)."""
-        for bit, val in ((Msr.CTS, cts), (Msr.DSR, dsr), (Msr.RI, ri), (Msr.DCD, dcd)):
+        for bit, val in ((_CTS, cts), (_DSR, dsr), (_RI, ri), (_DCD, dcd)):
             if val is not None:
                 self._pins = (self._pins | bit) if val else (self._pins & ~bit)
         self._update_msr()
@@ -397,10 +468,11 @@ class Uart16550:
         if bit_ns <= 0 or data_bits not in (5, 6, 7, 8) or parity not in _PARITIES \
                 or stop_bits not in (1, 1.5, 2):
             raise ValueError(f"{self.name}: bad frame {bit_ns} ns {data_bits}{parity}{stop_bits}")
-        levels = frame_levels(byte, data_bits, parity)
+        runs, n_bits = _frame_runs(byte, data_bits, parity)
         self._late_check(t0)
-        self._sin.add_bits(t0, levels, lambda k: k * bit_ns)
-        self._sin.deliver(t0 + int((len(levels) + stop_bits) * bit_ns))
+        for k, j in runs:
+            self._sin.add_space(t0 + k * bit_ns, t0 + j * bit_ns)
+        self._sin.deliver(t0 + int((n_bits + stop_bits) * bit_ns))
         self._line_changed()
 
     def line_break(self, t_start_ns: int, duration_ns: int) -> None:
@@ -423,50 +495,44 @@ class Uart16550:
         self._rx_advance()
 
     # ---- timing ---------------------------------------------------------------------------------
-    def _eff_divisor(self) -> int:
-        d = self.divisor
-        if d == 0 and self.divisor_zero is DivisorZero.MAX:
+    def _effective(self, divisor: int) -> int:
+        """The divisor the baud generator counts: 0 stays 0 (stopped) or is 65536 by policy."""
+        if divisor == 0 and self.divisor_zero is DivisorZero.MAX:
             return 0x10000
-        return d
+        return divisor
+
+    def _eff_divisor(self) -> int:
+        return self._eff_div
 
     def _tick_time(self, m: int) -> int:
         """Time of 16x tick m of the baud generator."""
-        return self._t_baud + _ceil_div(m * self._eff_divisor() * 10**9, self.clock_hz)
+        return self._t_baud - (-m * self._eff_div * 10**9 // self.clock_hz)
 
     def _tick_at_or_after(self, t: int) -> int:
-        m = max(0, _ceil_div((t - self._t_baud) * self.clock_hz, self._eff_divisor() * 10**9))
+        m = max(0, _ceil_div((t - self._t_baud) * self.clock_hz, self._eff_div * 10**9))
         while m > 0 and self._tick_time(m - 1) >= t:
             m -= 1
         return m
 
     def _bits_ns(self, half_bits: int) -> int:
         """Duration of `half_bits` / 2 bit times at the programmed baud."""
-        return _ceil_div(half_bits * OVERSAMPLE // 2 * self._eff_divisor() * 10**9, self.clock_hz)
+        return _ceil_div(half_bits * OVERSAMPLE // 2 * self._eff_div * 10**9, self.clock_hz)
 
     def _format(self) -> tuple[int, str, int]:
         """(data bits, parity letter, stop bits in halves) from LCR (§2.3)."""
-        n = 5 + (self._lcr & Lcr.WLS)
-        if not self._lcr & Lcr.PEN:
-            parity = "N"
-        elif self._lcr & Lcr.STICK:
-            parity = "S" if self._lcr & Lcr.EPS else "M"
-        else:
-            parity = "E" if self._lcr & Lcr.EPS else "O"
-        stop = (3 if n == 5 else 4) if self._lcr & Lcr.STB else 2
-        return n, parity, stop
+        return _FORMATS[self._lcr & _LCR_FORMAT]
 
     def _char_half_bits(self) -> int:
-        n, parity, stop = self._format()
-        return 2 * (1 + n + (parity != "N")) + stop
+        return _CHAR_HALF_BITS[self._lcr & _LCR_FORMAT]
 
     def _fifo_on(self) -> bool:
-        return self.fifo_depth > 1 and bool(self._fcr & Fcr.FIFOE)
+        return self.fifo_depth > 1 and bool(self._fcr & _FIFOE)
 
     def _depth(self) -> int:
         return self.fifo_depth if self._fifo_on() else 1
 
     def _looped(self) -> bool:
-        return bool(self._mcr & Mcr.LOOP)
+        return bool(self._mcr & _LOOP)
 
     # ---- receiver: bit level --------------------------------------------------------------------
     def _rx_advance(self) -> None:
@@ -514,21 +580,23 @@ class Uart16550:
     def _sample_char(self, line: _Line, now: int, m: int):
         """Data, parity and first stop bit at mid-bit ticks after the start bit at tick m."""
         n, parity, _ = self._format()
-        ticks = [m + MID_BIT_TICKS + OVERSAMPLE * k for k in range(1, n + 2 + (parity != "N"))]
+        first = m + MID_BIT_TICKS + OVERSAMPLE  # data bit 0, then every 16 ticks to the stop bit
+        ticks = range(first, first + OVERSAMPLE * (n + 1 + (parity != "N")), OVERSAMPLE)
         stop_t = self._tick_time(ticks[-1])
         if not line.known(stop_t, now):
             return stop_t
-        bits = [line.level(self._tick_time(k)) for k in ticks]
+        tick_time, level = self._tick_time, line.level
+        bits = [level(tick_time(k)) for k in ticks]
         byte = sum(b << i for i, b in enumerate(bits[:n]))
-        flags = Lsr(0)
+        flags = 0
         if bits[-1] == 1:
             self._rx_state = _Rx.HUNT
         elif line.all_space(self._tick_time(m), stop_t):    # space for a whole word: break
-            byte, flags, self._rx_state = 0, Lsr.BI | Lsr.FE, _Rx.WAIT_MARK
+            byte, flags, self._rx_state = 0, _BI | _FE, _Rx.WAIT_MARK
         else:                               # §2.11: re-synchronise on the bad stop bit
-            flags, self._rx_state, self._resync_tick = Lsr.FE, _Rx.RESYNC, ticks[-1]
-        if parity != "N" and not flags & Lsr.BI and bits[n] != parity_bit(byte, n, parity):
-            flags |= Lsr.PE
+            flags, self._rx_state, self._resync_tick = _FE, _Rx.RESYNC, ticks[-1]
+        if parity != "N" and not flags & _BI and bits[n] != parity_bit(byte, n, parity):
+            flags |= _PE
         self._rx_pos = stop_t
         self._pending.append((stop_t, byte, flags))
         return None
@@ -557,7 +625,7 @@ class Uart16550:
         self._rx_advance()
 
     # ---- receiver: FIFO and LSR -----------------------------------------------------------------
-    def _rx_complete(self, t_ns: int, byte: int, flags: Lsr) -> None:
+    def _rx_complete(self, t_ns: int, byte: int, flags: int) -> None:
         """The character leaves the RSR (§2.8: overrun rules differ with and without FIFO)."""
         fifo = self._rx_fifo
         if len(fifo) < self._depth():
@@ -565,23 +633,25 @@ class Uart16550:
             if len(fifo) == 1:
                 self._lsr_err |= flags
         elif self._fifo_on():
-            flags |= Lsr.OE                 # FIFO full: this character is lost, FIFO intact
-            self._lsr_err |= Lsr.OE
+            flags |= _OE                    # FIFO full: this character is lost, FIFO intact
+            self._lsr_err |= _OE
         else:
             fifo[-1] = (byte, flags)        # 16450: the new character overwrites RBR
-            flags |= Lsr.OE
+            flags |= _OE
             self._lsr_err |= flags
-        if self._fifo_on() and flags & (Lsr.PE | Lsr.FE | Lsr.BI) and not flags & Lsr.OE:
+        if flags & _CHAR_ERRORS and not flags & _OE and self._fifo_on():
             self._rxfe = True
         self._report_rx(t_ns, byte, flags)
         self._restart_timeout()
         self._update_irq()
 
-    def _report_rx(self, t_ns: int, byte: int, flags: Lsr) -> None:
-        errors = {code for bit, code, _ in _ERROR_EVENTS if flags & bit}
-        for bit, _, what in _ERROR_EVENTS:
-            if flags & bit and not (bit is Lsr.FE and flags & Lsr.BI):
-                self._event(what, byte=byte, t_ns=t_ns)
+    def _report_rx(self, t_ns: int, byte: int, flags: int) -> None:
+        errors = set()
+        if flags:
+            errors = {code for bit, code, _ in _ERROR_EVENTS if flags & bit}
+            for bit, _, what in _ERROR_EVENTS:
+                if flags & bit and not (bit == _FE and flags & _BI):
+                    self._event(what, byte=byte, t_ns=t_ns)
         if self.on_rx_char is not None:
             self.on_rx_char(t_ns, byte, errors)
 
@@ -636,20 +706,22 @@ class Uart16550:
     def _iir_source(self) -> Iir:
         """Highest-priority pending interrupt (§2.6)."""
         ier = self._ier
-        if ier & Ier.ELSI and self._lsr_err:
+        if not ier:
+            return Iir.NONE
+        if ier & _ELSI and self._lsr_err:
             return Iir.RLS
-        if ier & Ier.ERBFI and len(self._rx_fifo) >= (self._trigger() if self._fifo_on() else 1):
+        if ier & _ERBFI and len(self._rx_fifo) >= (self._trigger() if self._fifo_on() else 1):
             return Iir.RDA
-        if ier & Ier.ERBFI and self._timeout_pending:
+        if ier & _ERBFI and self._timeout_pending:
             return Iir.TIMEOUT
-        if ier & Ier.ETBEI and self._thr_ipending:
+        if ier & _ETBEI and self._thr_ipending:
             return Iir.THRE
-        if ier & Ier.EDSSI and self._msr_delta:
+        if ier & _EDSSI and self._msr_delta:
             return Iir.MODEM
         return Iir.NONE
 
     def _trigger(self) -> int:
-        return _TRIGGER[(self._fcr & Fcr.TRIGGER) >> 6]
+        return _TRIGGER[(self._fcr & _FCR_TRIGGER) >> 6]
 
     def _update_irq(self) -> None:
         level = self._iir_source() is not Iir.NONE
@@ -658,29 +730,25 @@ class Uart16550:
             if self.on_intr is not None:
                 self.on_intr(self.sched.now, level)
 
-    def _modem_inputs(self) -> Msr:
+    def _modem_inputs(self) -> int:
         """MSR bits 7..4: the pins, or in loopback RTS->CTS, DTR->DSR, OUT1->RI, OUT2->DCD (§2.7)."""
-        if not self._mcr & Mcr.LOOP:
-            return Msr(self._pins)
+        if not self._mcr & _LOOP:
+            return self._pins
         m = self._mcr
-        return Msr((m & 0x0C) << 4 | (m & Mcr.RTS) << 3 | (m & Mcr.DTR) << 5)
+        return (m & 0x0C) << 4 | (m & _RTS) << 3 | (m & _DTR) << 5
 
     def _update_msr(self) -> None:
         new, old = self._modem_inputs(), self._msr_in
         changed = new ^ old
-        for status, delta in ((Msr.CTS, Msr.DCTS), (Msr.DSR, Msr.DDSR), (Msr.DCD, Msr.DDCD)):
+        for status, delta in ((_CTS, _DCTS), (_DSR, _DDSR), (_DCD, _DDCD)):
             if changed & status:
                 self._msr_delta |= delta
-        if old & Msr.RI and not new & Msr.RI:
-            self._msr_delta |= Msr.TERI
+        if old & _RI and not new & _RI:
+            self._msr_delta |= _TERI
         self._msr_in = new
         self._update_irq()
 
     # ---- register reads (consume=False is peek) ------------------------------------------------
-    def _select(self, offset: int) -> tuple[Port, Port]:
-        """The bank selector: offset (3 address lines) and DLAB -> (read register, write register)."""
-        return _BANK[(Reg(offset & 7), 1 if self._lcr & Lcr.DLAB else 0)]
-
     def _r_rbr(self, consume: bool) -> int:
         if not self._rx_fifo:
             if consume:
@@ -698,17 +766,19 @@ class Uart16550:
 
     def _r_lsr(self, consume: bool) -> int:
         value = self._lsr_err
-        if self._rx_fifo:
-            value |= Lsr.DR
+        fifo = self._rx_fifo
+        if fifo:
+            value |= _DR
         if not self._tx_fifo:
-            value |= Lsr.THRE if self._tsr_busy else Lsr.THRE | Lsr.TEMT
-        if self._fifo_on() and self._rxfe:
-            value |= Lsr.RXFE
+            value |= _THRE if self._tsr_busy else _THRE | _TEMT
+        if self._rxfe and self._fifo_on():
+            value |= _RXFE
         if consume:
-            self._lsr_err = Lsr(0)
-            self._rxfe = any(f for _, f in list(self._rx_fifo)[1:])   # errors still queued
+            self._lsr_err = 0
+            # errors still queued behind the head
+            self._rxfe = len(fifo) > 1 and any(f for _, f in islice(fifo, 1, None))
             self._update_irq()
-        return int(value)
+        return value
 
     def _r_iir(self, consume: bool) -> int:
         source = self._iir_source()
@@ -718,9 +788,9 @@ class Uart16550:
         return (IIR_FIFO_BITS if self._fifo_on() else 0) | source
 
     def _r_msr(self, consume: bool) -> int:
-        value = int(self._msr_in | self._msr_delta)
+        value = self._msr_in | self._msr_delta
         if consume and self._msr_delta:
-            self._msr_delta = Msr(0)
+            self._msr_delta = 0
             self._update_irq()
         return value
 
@@ -730,6 +800,7 @@ class Uart16550:
     _READ = {Port.RBR: _r_rbr, Port.LSR: _r_lsr, Port.IIR: _r_iir, Port.MSR: _r_msr,
              Port.DLL: _r_plain("_dll"), Port.DLM: _r_plain("_dlm"), Port.IER: _r_plain("_ier"),
              Port.LCR: _r_plain("_lcr"), Port.MCR: _r_plain("_mcr"), Port.SCR: _r_plain("_scr")}
+    _READ_BANKS = _by_dlab_and_offset(_READ, 0)
 
     # ---- register writes -------------------------------------------------------------------------
     def _w_thr(self, value: int) -> None:
@@ -748,6 +819,7 @@ class Uart16550:
     def _w_divisor(attr: str):
         def write(self, value: int) -> None:
             setattr(self, attr, value)
+            self._eff_div = self._effective(self.divisor)
             self._t_baud = self.sched.now   # §2.2: writing DLL or DLM restarts the baud generator
             self._restart_rx()
             self._restart_timeout()
@@ -756,7 +828,7 @@ class Uart16550:
 
     def _w_ier(self, value: int) -> None:
         value &= 0x0F                       # bits 7-4 always 0 (§2.4)
-        if value & ~self._ier & Ier.ETBEI and not self._tx_fifo:
+        if value & ~self._ier & _ETBEI and not self._tx_fifo:
             self._thr_ipending = True       # enabling ETBEI with THR empty interrupts at once
         self._ier = value
         self._update_irq()
@@ -765,24 +837,24 @@ class Uart16550:
         if self.fifo_depth == 1:
             self._event("fcr-unsupported", value=value)     # a 16450 has no FCR
             return
-        if (value ^ self._fcr) & Fcr.FIFOE:  # toggling FIFO enable clears both FIFOs (§2.5)
+        if (value ^ self._fcr) & _FIFOE:    # toggling FIFO enable clears both FIFOs (§2.5)
             self._clear_rx_fifo()
             self._clear_tx_fifo()
-        if not value & Fcr.FIFOE:
+        if not value & _FIFOE:
             if value:
                 self._event("fcr-bits-ignored", value=value)
             self._fcr = 0
         else:
-            if value & Fcr.RX_CLEAR:
+            if value & _RX_CLEAR:
                 self._clear_rx_fifo()
-            if value & Fcr.TX_CLEAR:
+            if value & _TX_CLEAR:
                 self._clear_tx_fifo()
-            self._fcr = value & (Fcr.FIFOE | Fcr.DMA | Fcr.TRIGGER)
+            self._fcr = value & _FCR_KEPT
         self._restart_timeout()
         self._update_irq()
 
     def _w_lcr(self, value: int) -> None:
-        changed = (value ^ self._lcr) & LCR_FORMAT
+        changed = (value ^ self._lcr) & _LCR_FORMAT
         self._lcr = value
         if changed:
             self._restart_rx()
@@ -790,7 +862,7 @@ class Uart16550:
 
     def _w_mcr(self, value: int) -> None:
         value &= 0x1F                       # bits 7-5 always 0 (§2.7)
-        loop_changed = (value ^ self._mcr) & Mcr.LOOP
+        loop_changed = (value ^ self._mcr) & _LOOP
         self._mcr = value
         self._update_msr()
         if loop_changed:
@@ -807,6 +879,7 @@ class Uart16550:
     _WRITE = {Port.THR: _w_thr, Port.DLL: _w_divisor("_dll"), Port.DLM: _w_divisor("_dlm"),
               Port.IER: _w_ier, Port.FCR: _w_fcr, Port.LCR: _w_lcr, Port.MCR: _w_mcr,
               Port.LSR: _w_status("lsr-write"), Port.MSR: _w_status("msr-write"), Port.SCR: _w_scr}
+    _WRITE_BANKS = _by_dlab_and_offset(_WRITE, 1)
     del _r_plain, _w_divisor, _w_status
 
     # ---- helpers -------------------------------------------------------------------------------

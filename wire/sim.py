@@ -22,6 +22,8 @@ from pathlib import Path
 from wire.channel import Channel
 from wire.config import MISSIONS, ConfigError, from_variables
 from wire.proc import EXIT_PEER_LOST
+from wire.rundir import RunDirError, overwrite_switch
+from wire.rundir import prepare as prepare_run_dir
 from wire.vcd import PIN_HOSTS, write_vcd
 from wire.vcd import load as load_pins
 from wire.summary import (build_summary, decide_outcome, merge_events, plot_run, protocol_count,
@@ -29,7 +31,7 @@ from wire.summary import (build_summary, decide_outcome, merge_events, plot_run,
 
 NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"]
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
-             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG"]
+             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE"]
 
 
 class BadInput(Exception):
@@ -229,12 +231,11 @@ def main(argv=None) -> int:
         print(f"sim: {one_line(problem)}", file=sys.stderr)
         return 2
     out = Path(cfg.out_dir) if cfg.out_dir else default_out(cfg.mission)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        print(f"sim: OUT={str(out)!r}: {exc.strerror}", file=sys.stderr)
+    try:                   # fresh, empty, 0700, bus.sock path short enough (wire.rundir)
+        out = prepare_run_dir(out, overwrite_switch(parse_argv(argv).get("OVERWRITE")), socket=cfg.trace)
+    except RunDirError as exc:
+        print(f"sim: {exc}", file=sys.stderr)
         return 2
-    out = out.resolve()
     cfg.out_dir = str(out)
     launcher = Launcher(cfg, room, out)
 

@@ -1,14 +1,30 @@
 """The end of a run: outcome rule, merged events.jsonl, summary.json, trajectory.png, digests.
 
 Shared by the multi-process launcher (`wire.sim`) and the in-process harness (`wire.inproc`).
+
+`python -m wire.summary OUT` finishes a run whose launcher died before writing its summary
+(`kill -9`, a crash): the processes, ended by PR_SET_PDEATHSIG, leave their parts in `OUT/.parts/`,
+and this turns them into events.jsonl, wires.vcd (VCD=1), trajectory.png and summary.json with
+`"interrupted": true`, outcome `failure`, a reason naming the launcher and any process that left
+no part, and every count the parts hold; then removes `.parts/` as the launcher would have. It
+first waits (`--wait`, 10 s) for processes of the run still writing their parts. Exit 0 when the
+summary is written (or was already there), 2 with one line for a directory that is not a run or a
+run still going. Not recoverable from parts: exit codes, pids, peak RSS and CPU time (null);
+wall_seconds is the span of the parts' modification times.
 """
 from __future__ import annotations
 
+import argparse
 import json
+import os
+import shutil
+import sys
+import time
 from pathlib import Path
 
 from wire.config import MISSIONS, RunConfig
 from wire.events import EventSink
+from wire.rundir import live_pids
 from wire.trace import digest
 
 HOST_ORDER = ["world", "sonar-board", "locomotion-board", "light-board", "controller", "launcher"]
@@ -88,16 +104,31 @@ def protocol_count(events: list[dict]) -> int:
     return sum(1 for ev in events if ev.get("kind") == "protocol")
 
 
+def _replace(path: Path, write) -> None:
+    """Write via a new file renamed over `path`: a symlink at `path` is replaced, never followed."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    try:
+        os.unlink(tmp)                 # left by a writer that was killed
+    except FileNotFoundError:
+        pass
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | os.O_NOFOLLOW, 0o666)
+    with open(fd, "w") as fh:
+        write(fh)
+    os.replace(tmp, path)
+
+
 def write_events(out: Path, merged: list[dict]) -> None:
-    with open(out / "events.jsonl", "w") as fh:
+    def lines(fh):
         for ev in merged:
             fh.write(EventSink.dumps(ev) + "\n")
+    _replace(out / "events.jsonl", lines)
 
 
 def write_summary(out: Path, summary: dict) -> None:
-    with open(out / "summary.json", "w") as fh:
+    def body(fh):
         json.dump(summary, fh, indent=2, sort_keys=False)
         fh.write("\n")
+    _replace(out / "summary.json", body)
 
 
 def landmark_positions(rows: list[tuple], events: list[dict]) -> list[tuple]:
@@ -125,3 +156,144 @@ def plot_run(out: Path, room, events: list[dict]) -> None:
             rows.append((float(t), float(x), float(y), float(h), b))
     plot_trajectory(room, rows, str(out / "trajectory.png"), landmarks=landmark_positions(rows, events),
                     target=room.target)
+
+
+# --------------------------------------------------------------------------------------- interrupted runs
+PROCESS_NAMES = HOST_ORDER[:-1]          # the five processes (the launcher leaves no part)
+
+
+class NotARun(Exception):
+    """OUT is not a run directory whose parts can be summarised (one line, exit 2)."""
+
+
+def read_parts(parts: Path) -> tuple[dict, dict, dict]:
+    """Each process's stats and events from `.parts/`, and what its part was: written, missing or
+    unreadable (cut short by a kill: events keep the lines before the cut)."""
+    stats, events, state = {}, {}, {}
+    for name in PROCESS_NAMES:
+        sf, ef = parts / f"{name}.stats.json", parts / f"{name}.events.jsonl"
+        stats[name], events[name], state[name] = {}, [], "missing"
+        if sf.exists():
+            try:
+                stats[name], state[name] = json.loads(sf.read_text()), "written"
+            except (ValueError, UnicodeDecodeError):
+                state[name] = "unreadable"
+        if ef.exists():
+            for line in ef.read_bytes().splitlines():
+                try:
+                    events[name].append(json.loads(line))
+                except ValueError:
+                    break
+    return stats, events, state
+
+
+def interrupted_reason(state: dict) -> str:
+    """The launcher failed first; a process with no part did not end cleanly either."""
+    reason = "interrupted: the launcher died before writing the summary (made from the parts by wire.summary)"
+    lost = [f"{n} ({s})" for n, s in state.items() if s != "written"]
+    if lost:
+        reason += f"; no usable part from {', '.join(lost)}: its counts are 0"
+    return reason
+
+
+def _load_config(out: Path) -> dict:
+    cfg_file = out / ".parts" / "config.json"
+    if not cfg_file.is_file():
+        raise NotARun(f"{out}: not a run directory with parts to summarise (no .parts/config.json)")
+    try:
+        return json.loads(cfg_file.read_text())
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise NotARun(f"{cfg_file}: unreadable ({exc})") from None
+
+
+def _room(cfg: RunConfig):
+    from world.room import RoomError, load_room
+    try:
+        return load_room(cfg.room)       # as the processes loaded it (config.json's room_path)
+    except (RoomError, OSError):
+        return None
+
+
+def _wall_span(parts: Path) -> float:
+    times = [p.stat().st_mtime for p in parts.iterdir()]
+    return max(times) - (parts / "config.json").stat().st_mtime if times else 0.0
+
+
+def summary_from_parts(out: Path) -> dict:
+    """Write what the launcher would have written, from `out/.parts/` (see the module docstring)."""
+    from wire.vcd import PIN_HOSTS, write_vcd
+    from wire.vcd import load as load_pins
+    cfgd = _load_config(out)
+    try:
+        cfg = RunConfig.from_dict(cfgd["run"])
+    except (KeyError, TypeError) as exc:
+        raise NotARun(f"{out}/.parts/config.json: not a run's configuration ({exc})") from None
+    parts = out / ".parts"
+    stats, events, state = read_parts(parts)
+    virtual_ns = stats["world"].get("virtual_ns", 0)
+    processes = [{"name": n, "pid": None, "exit_code": None, "peak_rss_kb": None, "cpu_seconds": None,
+                  "part": state[n]} for n in PROCESS_NAMES]
+    reason = interrupted_reason(state)
+    events["launcher"] = [{"t": virtual_ns / 1e9, "kind": "interrupted", "name": "launcher", "reason": reason}]
+    pin_parts = [parts / f"{n}.pins" for n in PIN_HOSTS]
+    if cfg.trace and cfg.vcd and all(p.exists() for p in pin_parts):
+        write_vcd(out / "wires.vcd", [load_pins(p) for p in pin_parts])
+    merged = merge_events(events)
+    write_events(out, merged)
+    room = _room(cfg)
+    if room is not None:
+        try:
+            plot_run(out, room, events["controller"])
+        except Exception as exc:       # a plot must never lose the summary
+            print(f"summary: trajectory.png not drawn: {exc}", file=sys.stderr)
+    try:
+        fault_rows(cfg, stats)
+    except Exception as exc:           # the fault file moved or changed since the run
+        print(f"summary: faults not listed: {exc}", file=sys.stderr)
+        cfg.faults = None
+    summary = build_summary(cfg, room.name if room else Path(cfg.room).stem, stats, processes,
+                            ("failure", reason), virtual_ns, _wall_span(parts), out, protocol_count(merged))
+    summary["interrupted"] = True
+    write_summary(out, summary)
+    shutil.rmtree(parts)
+    return summary
+
+
+def wait_for_processes(out: Path, wait_s: float) -> list[int]:
+    """The run's processes still alive after up to `wait_s` (they write their parts as they end)."""
+    deadline = time.monotonic() + wait_s
+    while (pids := live_pids(out)) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    return pids
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m wire.summary",
+                                 description="Write summary.json for a run whose launcher died, from OUT/.parts/.")
+    ap.add_argument("out", help="the run directory")
+    ap.add_argument("--wait", type=float, default=10.0, help="seconds to wait for the run's processes to end")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    if not out.is_dir():
+        print(f"summary: {out}: not a directory", file=sys.stderr)
+        return 2
+    if (out / "summary.json").exists() and not (out / ".parts").exists():
+        print(f"summary: {out}/summary.json is already there (the launcher wrote it); nothing to do")
+        return 0
+    try:
+        _load_config(out)
+        pids = wait_for_processes(out, max(0.0, args.wait))
+        if pids:
+            raise NotARun(f"{out}: the run is still going (pids {', '.join(map(str, pids))}); "
+                          f"its launcher writes the summary")
+        s = summary_from_parts(out)
+    except NotARun as exc:
+        print(f"summary: {exc}", file=sys.stderr)
+        return 2
+    print(f"summary: {out}/summary.json written: {s['outcome']} ({s['reason']}), "
+          f"{s['virtual_seconds']:.1f} virtual s, {s['bus']['cycles']} bus cycles")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

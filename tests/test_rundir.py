@@ -5,11 +5,12 @@ import os
 import stat
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
 
-from wire.rundir import SUN_PATH_MAX, RunDirError, prepare
+from wire.rundir import SUN_PATH_MAX, RunDirError, live_pids, prepare
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -175,3 +176,21 @@ def test_run_directory_is_0700_under_umask_000(overwritten_run):
     r, out, _ = overwritten_run
     assert r.returncode == 0, r.stderr
     assert mode(out) == 0o700
+
+
+def test_overwrite_refused_while_a_run_still_works_in_out(tmp_path):
+    out = tmp_path / "run"
+    (out / ".parts").mkdir(parents=True)
+    (out / ".parts" / "config.json").write_text("{}")
+    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "--config",
+                               str((out / ".parts" / "config.json").resolve())])
+    try:
+        deadline = time.monotonic() + 10
+        while not live_pids(out) and time.monotonic() < deadline:
+            time.sleep(0.05)
+        with pytest.raises(RunDirError, match=f"still working in it \\(pids {holder.pid}\\)"):
+            prepare(out, overwrite=True)
+        assert (out / ".parts" / "config.json").exists()
+    finally:
+        holder.kill()
+        holder.wait()

@@ -1,8 +1,6 @@
 """`python -m wire.summary OUT`: the summary of a run whose launcher was killed with `kill -9`,
 made from the parts its processes left (they end on PR_SET_PDEATHSIG and write them)."""
 import json
-import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -44,7 +42,7 @@ def killed_launcher(tmp_path_factory):
     """A wander run whose launcher got SIGKILL a few seconds in; the children left to end."""
     out = tmp_path_factory.mktemp("killed") / "run"
     p = subprocess.Popen([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=600",
-                          "SEED=3", f"OUT={out}"], cwd=ROOT, stdout=subprocess.PIPE,
+                          "SEED=3", "VCD=1", f"OUT={out}"], cwd=ROOT, stdout=subprocess.PIPE,
                          stderr=subprocess.DEVNULL, text=True)
     for line in p.stdout:                         # the processes are up once the monitor is printed
         if line.startswith("sonar monitor:"):
@@ -56,11 +54,12 @@ def killed_launcher(tmp_path_factory):
     assert wait_until(lambda: not live_pids(out), 60), "the run's processes outlived the launcher"
     parts = {n: json.loads((out / ".parts" / f"{n}.stats.json").read_text())
              for n in NAMES if (out / ".parts" / f"{n}.stats.json").exists()}
-    return out, parts
+    pins = sorted(p.name for p in (out / ".parts").glob("*.pins"))
+    return out, parts, pins
 
 
 def test_the_next_run_into_an_interrupted_run_says_how_to_finish_it(killed_launcher):
-    out, _ = killed_launcher
+    out, _, _ = killed_launcher
     r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=cruise", "ROOM=empty", "UNTIL=1",
                         f"OUT={out}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
     line = one_line_exit_2(r)
@@ -69,7 +68,7 @@ def test_the_next_run_into_an_interrupted_run_says_how_to_finish_it(killed_launc
 
 
 def test_killed_launcher_parts_become_an_interrupted_summary(killed_launcher):
-    out, parts = killed_launcher
+    out, parts, pins = killed_launcher
     assert not (out / "summary.json").exists()
     r = summary_cli(out)
     assert r.returncode == 0, r.stderr
@@ -89,11 +88,16 @@ def test_killed_launcher_parts_become_an_interrupted_summary(killed_launcher):
     assert s["bus"]["reads"] == ctl.get("reads", 0) and s["bus"]["writes"] == ctl.get("writes", 0)
     assert s["sonar"]["packets_accepted"] == ctl.get("packets_accepted", 0)
     assert s["digests"]["events"] is not None and s["digests"]["serial"] is not None
+    if len(pins) == 4:                            # VCD=1: the boards' pin logs merged as the launcher would
+        assert (out / "wires.vcd").read_bytes().startswith(b"$date")
+        assert s["digests"]["wires"] is not None
+    else:
+        assert s["digests"]["wires"] is None
     assert not (out / ".parts").exists()
 
 
 def test_a_summarised_run_is_left_alone(killed_launcher, tmp_path):
-    out, _ = killed_launcher
+    out, _, _ = killed_launcher
     if not (out / "summary.json").exists():
         assert summary_cli(out).returncode == 0
     before = (out / "summary.json").read_bytes()

@@ -189,18 +189,17 @@ class _Parser:
             self.fail(key, f"must be a finite number in {rng}, got {_shown(v)}")
         return f
 
-    def length(self, v, key: str, what: str) -> float:
-        """A size in metres (after units): SIZE_MIN_M..ROOM_SIZE_MAX_M."""
-        m = self.number(v, key, -math.inf, math.inf) * self.scale
-        if not SIZE_MIN_M <= m <= ROOM_SIZE_MAX_M:
-            self.fail(key, f"{what} must be {SIZE_MIN_M:g}..{ROOM_SIZE_MAX_M:g} m, got {_shown(v)}"
-                      f"{' in' if self.scale != 1.0 else ''}")
-        return m
+    def unit(self, metres: str) -> str:
+        return f"in ({metres} m)" if self.scale != 1.0 else "m"
+
+    def length(self, v, key: str) -> float:
+        """A size: SIZE_MIN_M..ROOM_SIZE_MAX_M metres, given in the file's units."""
+        return self.number(v, key, SIZE_MIN_M / self.scale, ROOM_SIZE_MAX_M / self.scale,
+                           self.unit(f"{SIZE_MIN_M:g}..{ROOM_SIZE_MAX_M:g}")) * self.scale
 
     def coord(self, v, key: str) -> float:
         lim = COORD_LIMIT_M / self.scale
-        unit = f"in (+-{COORD_LIMIT_M:g} m)" if self.scale != 1.0 else "m"
-        return self.number(v, key, -lim, lim, unit) * self.scale
+        return self.number(v, key, -lim, lim, self.unit(f"+-{COORD_LIMIT_M:g}")) * self.scale
 
     def angle(self, v, key: str) -> float:
         return self.number(v, key, -ANGLE_LIMIT_DEG, ANGLE_LIMIT_DEG, "deg")
@@ -290,7 +289,7 @@ class _Parser:
         if shape == "circle":
             if "radius" not in t:
                 self.fail(f"{key}.radius", "missing (a circle needs a radius)")
-            r = self.length(t["radius"], f"{key}.radius", "a radius")
+            r = self.length(t["radius"], f"{key}.radius")
             return Obstacle("circle", centre, mat, radius=r, source=key)
         if shape == "box":
             if "size" not in t:
@@ -298,7 +297,7 @@ class _Parser:
             size = t["size"]
             if not isinstance(size, list) or len(size) != 2:
                 self.fail(f"{key}.size", f"must be [width, depth], got {_shown(size)}")
-            w, dpt = (self.length(v, f"{key}.size", "width and depth") for v in size)
+            w, dpt = (self.length(v, f"{key}.size") for v in size)
             ang = self.angle(t.get("angle", 0.0), f"{key}.angle")
             return Obstacle("box", centre, mat, size=(w, dpt), angle=ang, source=key)
         self.fail(f"{key}.shape", f"unknown shape {_shown(shape)} (expected \"circle\" or \"box\")")

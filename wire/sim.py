@@ -48,7 +48,8 @@ def parse_argv(argv: list[str]) -> dict[str, str]:
         if key not in VARIABLES:
             near = difflib.get_close_matches(key, VARIABLES, n=1)
             hint = f" (did you mean {near[0]}?)" if near else ""
-            raise BadInput(f"{key[:60]}: unknown variable{hint}; known: {', '.join(VARIABLES)}")
+            shown = key if key.isidentifier() and len(key) <= 60 else repr(key[:60])
+            raise BadInput(f"{shown}: unknown variable{hint}; known: {', '.join(VARIABLES)}")
         out[key] = value
     return out
 

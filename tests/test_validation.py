@@ -30,8 +30,13 @@ from wire.sim import VARIABLES, BadInput, parse_argv
 from world.room import (ROOM_SIZE_MAX_M, SIZE_MIN_M, RoomError, load_room)
 
 ROOT = Path(__file__).resolve().parents[1]
-FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-ONE = settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+# derandomized: `make test` draws the same examples every time (a property that fails, fails always);
+# no example database is written into the tree
+COMMON = dict(deadline=None, derandomize=True, database=None,
+              suppress_health_check=[HealthCheck.function_scoped_fixture])
+FAST = settings(max_examples=60, **COMMON)
+ONE = settings(max_examples=25, **COMMON)
+MANY = settings(max_examples=200, **COMMON)
 
 
 def one_line(exc) -> str:
@@ -146,7 +151,7 @@ def test_every_value_in_range_is_accepted_unchanged(seed, until, speed, start, d
     assert (cfg.seed, cfg.until_s, cfg.speed, cfg.start, cfg.dest) == (seed, until, speed, start, dest)
 
 
-@settings(max_examples=150, deadline=None)
+@MANY
 @given(values=st.dictionaries(st.sampled_from([v for v in VARIABLES if v not in ("ROOM", "OUT", "OVERWRITE")]),
                               st.text(max_size=30)))
 def test_any_text_in_any_variable_is_a_config_or_one_line(values):
@@ -419,7 +424,7 @@ def test_a_map_node_out_of_range_is_refused_naming_it(nodes, data):
     assert msg.startswith(f"location.map: node {i}: {field} ")
 
 
-@settings(max_examples=200, deadline=None)
+@MANY
 @given(blob=st.binary(max_size=2 + 14 * 8))
 def test_any_bytes_as_a_map_are_a_usable_map_or_one_line(blob):
     try:

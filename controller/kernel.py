@@ -16,6 +16,11 @@ on the next call. Busy-wait loops on ports therefore advance time and end
 Supported: OSTaskCreateExt (immediate reschedule when the new task outranks its creator),
 OSTimeDly, OSTimeDlyHMSM with the 2.x tick formula, OSTimeGet, tick-driven preemption at I/O and
 delays, a task returning (treated as OSTaskDel of itself, reported).
+
+Bursts: `outportb_burst(cycles)` is a run of `outportb`s (and `spin_wait` CPU time) with the
+virtual times the calls one by one would have; when no tick and no `run_until` limit falls inside
+the run, it goes to the bus in one loop (Write_To_Register's 7 cycles), otherwise it is taken call
+by call, so a tick inside it preempts at the same cycle.
 Not modelled: semaphores/mailboxes/queues (the program uses none), OSTaskSuspend, OSSched locks,
 stack checking, OSStatInit's CPU-usage measurement, interrupt nesting, DOS return.
 
@@ -73,6 +78,7 @@ class Kernel:
         self.ticks = 0                # OSTime
         self._next_tick_ns = self._tick_time(1)
         self._tasks: dict[int, TaskControlBlock] = {}
+        self._by_prio: list[TaskControlBlock] = []     # _tasks' values, highest priority first
         self._current: TaskControlBlock | None = None
         self._host: greenlet.greenlet | None = None
         self._limit = 0
@@ -132,22 +138,59 @@ class Kernel:
         return self.ticks
 
     def inportb(self, port: int) -> int:
-        self._require_task()
+        cur = self._require_task()
         value = self.io.inportb(port, self.now_ns) & 0xFF
         self.io_cycles += 1
-        self.burn(self.io_cycle_ns)
+        now = self.now_ns = self.now_ns + self.io_cycle_ns
+        if now >= self._next_tick_ns or now >= self._limit:
+            self._time_passed(cur)
         return value
 
     def outportb(self, port: int, value: int) -> None:
-        self._require_task()
+        cur = self._require_task()
         self.io.outportb(port, value & 0xFF, self.now_ns)
         self.io_cycles += 1
-        self.burn(self.io_cycle_ns)
+        now = self.now_ns = self.now_ns + self.io_cycle_ns
+        if now >= self._next_tick_ns or now >= self._limit:
+            self._time_passed(cur)
+
+    def outportb_burst(self, cycles) -> None:
+        """`outportb(port, value)` for each pair in order; a pair `(None, ns)` is `burn(ns)`."""
+        self._require_task()
+        cycle_ns = self.io_cycle_ns
+        end = self.now_ns
+        for port, value in cycles:
+            end += cycle_ns if port is not None else int(value)
+        if end >= self._next_tick_ns or end >= self._limit:
+            for port, value in cycles:      # a tick or the limit inside: call by call
+                if port is None:
+                    self.burn(value)
+                else:
+                    self.outportb(port, value)
+            return
+        # Nothing can preempt before `end`: the same cycles at the same times, in one loop.
+        out, t, n = self.io.outportb, self.now_ns, 0
+        for port, value in cycles:
+            if port is None:
+                t += int(value)
+                continue
+            self.now_ns = t
+            out(port, value & 0xFF, t)
+            t += cycle_ns
+            n += 1
+        self.now_ns = end
+        self.io_cycles += n
 
     def burn(self, ns: int) -> None:
         """The running task uses `ns` of CPU or bus time; a tick inside it may preempt."""
         cur = self._require_task()
-        self.now_ns += int(ns)
+        now = self.now_ns = self.now_ns + int(ns)
+        if now >= self._next_tick_ns or now >= self._limit:
+            self._time_passed(cur)
+
+    # ------------------------------------------------------------------ internals
+    def _time_passed(self, cur: TaskControlBlock) -> None:
+        """The running task's time reached a tick or the limit: ticks, then preempt or return."""
         preempt = False
         if self.now_ns >= self._next_tick_ns:
             self._process_ticks()
@@ -156,7 +199,6 @@ class Kernel:
         if preempt or self.now_ns >= self._limit:
             self._yield()
 
-    # ------------------------------------------------------------------ internals
     def _tick_time(self, n: int) -> int:
         return n * NS_PER_S // self.tick_hz
 
@@ -164,7 +206,7 @@ class Kernel:
         """OSTimeTick for every tick boundary the clock has reached."""
         while self.now_ns >= self._next_tick_ns:
             self.ticks += 1
-            for tcb in self._tasks.values():
+            for tcb in self._by_prio:
                 if tcb.dly > 0:
                     tcb.dly -= 1
                     if tcb.dly == 0:
@@ -172,11 +214,13 @@ class Kernel:
             self._next_tick_ns = self._tick_time(self.ticks + 1)
 
     def _highest_ready(self) -> TaskControlBlock | None:
-        for prio in sorted(self._tasks):
-            tcb = self._tasks[prio]
+        for tcb in self._by_prio:
             if tcb.ready and not tcb.done:
                 return tcb
         return None
+
+    def _sort_tasks(self) -> None:
+        self._by_prio = [self._tasks[prio] for prio in sorted(self._tasks)]
 
     def _create(self, task, prio: int, name: str, data) -> None:
         if prio in self._tasks:
@@ -184,12 +228,14 @@ class Kernel:
         tcb = TaskControlBlock(prio=prio, name=name, task=task, data=data)
         tcb.glet = greenlet.greenlet(run=lambda: self._task_body(tcb))
         self._tasks[prio] = tcb
+        self._sort_tasks()
 
     def _task_body(self, tcb: TaskControlBlock) -> None:
         tcb.task(tcb.data)
         # A MicroC/OS-II task must never return; here returning deletes the task.
         tcb.done = True
         del self._tasks[tcb.prio]
+        self._sort_tasks()
         if tcb.prio != MAIN_PRIO and self.events is not None:
             self.events({"kind": "protocol", "wire": "kernel", "what": "task-returned",
                          "task": tcb.name, "prio": tcb.prio, "t": self.now_ns / NS_PER_S})
@@ -197,7 +243,9 @@ class Kernel:
     def _switch_to(self, tcb: TaskControlBlock) -> None:
         self._current = tcb
         ports.bind(self)
-        tcb.glet.parent = self._host
+        glet = tcb.glet
+        if glet.parent is not self._host:
+            glet.parent = self._host
         try:
             tcb.glet.switch()
         finally:

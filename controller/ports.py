@@ -7,6 +7,11 @@ time it switches into a task), so behaviour code reads like Appendix 4:
 The listing's busy delay `for (wait = 0; wait < con; wait++) ;` is `spin_wait(con)`: no I/O, it
 costs SPIN_NS_PER_ITERATION of virtual CPU time per iteration. The figure is an estimate for
 Borland C 16-bit code on the 133 MHz 586 (about 8 clocks per unoptimised loop iteration).
+
+`outportb_burst(cycles)` is a fixed run of `outportb`s with `spin(count)` standing for
+`spin_wait(count)`: the same cycles at the same virtual times as the calls one by one, in one call
+into the CPU context (the helpers of motion.py write an HCTL register this way, ~580 times per
+virtual second).
 """
 from __future__ import annotations
 
@@ -58,16 +63,32 @@ def current():
 
 
 def inportb(port: int) -> int:
-    return current().inportb(port)
+    cpu = _cpu                      # current(), inlined: this is the path of every cycle
+    if cpu is None:
+        current()
+    return cpu.inportb(port)
 
 
 def outportb(port: int, value: int) -> None:
-    current().outportb(port, value)
+    cpu = _cpu
+    if cpu is None:
+        current()
+    cpu.outportb(port, value)
 
 
 def spin_wait(count: int = con) -> None:
     """`for (wait = 0; wait < count; wait++) ;` - CPU time only."""
     current().burn(count * SPIN_NS_PER_ITERATION)
+
+
+def spin(count: int = con) -> tuple[None, int]:
+    """`spin_wait(count)` as an element of an `outportb_burst`."""
+    return (None, count * SPIN_NS_PER_ITERATION)
+
+
+def outportb_burst(cycles) -> None:
+    """`outportb(port, value)` for each (port, value) in order; a `spin(count)` is `spin_wait`."""
+    current().outportb_burst(cycles)
 
 
 class DirectIO:
@@ -89,6 +110,13 @@ class DirectIO:
         self.io.outportb(port, value & 0xFF, self.now_ns)
         self.log.append(("out", port, value & 0xFF))
         self.now_ns += self.io_cycle_ns
+
+    def outportb_burst(self, cycles) -> None:
+        for port, value in cycles:
+            if port is None:
+                self.burn(value)
+            else:
+                self.outportb(port, value)
 
     def burn(self, ns: int) -> None:
         self.now_ns += int(ns)

@@ -201,3 +201,66 @@ def test_spin_wait_costs_cpu_time_without_io():
     k.OSTaskCreateExt(task, 20, "spin")
     k.step_tick()
     assert t == [ports.con * ports.SPIN_NS_PER_ITERATION] and io.cycles == []
+
+
+# ---- Write_To_Register as one burst against the listing's call-by-call sequence ------------------
+def _write_to_register_call_by_call(motor, reg_address, value):
+    """Appendix 4's Write_To_Register, one outportb / spin_wait call at a time (the reference)."""
+    from controller.ports import LEFT, con, ppi_control, ppi_porta, ppi_portb, ppi_portc
+    ports.outportb(ppi_control, 0x80)
+    bus, strobes = (ppi_portc, (0xFD, 0xFA, 0xFE, 0xFF)) if motor == LEFT else \
+        (ppi_portb, (0xDF, 0xAF, 0xEF, 0xFF))
+    ports.outportb(bus, reg_address)
+    ports.outportb(ppi_porta, strobes[0])
+    ports.spin_wait(con)
+    ports.outportb(ppi_porta, strobes[1])
+    ports.outportb(bus, value)
+    ports.outportb(ppi_porta, strobes[2])
+    ports.outportb(ppi_porta, strobes[3])
+
+
+def _bursts_against_ticks_and_limits(write, start_ns, step_ns):
+    """A low task writing HCTL registers back to back, a high task doing I/O at every tick (it
+    preempts the writer at the first cycle boundary after the tick), the host stopping the
+    kernel every `step_ns` (inside bursts too) and noting where it got control back. Ticks every
+    50 us so that they fall at every point of a burst."""
+    from controller.ports import LEFT, RIGHT
+    io = PortIO()
+    k = Kernel(io, tick_hz=20_000)
+
+    def writer(_):
+        k.burn(start_ns)
+        n = 0
+        while True:
+            write(LEFT if n % 2 else RIGHT, n & 0x3F, n & 0xFF)
+            k.burn(1_234)
+            n += 1
+
+    def ticker(_):
+        while True:
+            ports.outportb(0x310, 0x01)
+            k.OSTimeDly(1)
+
+    k.OSTaskCreateExt(writer, 20, "writer")
+    k.OSTaskCreateExt(ticker, 10, "ticker")
+    t = 0
+    while t < 3_000_000:
+        t += step_ns
+        k.run_until(t)
+        io.cycles.append(("host", t, k.now_ns))
+    return io.cycles, k.now_ns, k.io_cycles
+
+
+@pytest.mark.parametrize("start_ns, step_ns", [(0, 3_777), (333, 3_000_000), (49_500, 1_001),
+                                               (7_000, 13_000), (12_345, 250_000),
+                                               (234, 14_234)])   # bursts ending at a limit
+def test_write_to_register_burst_gives_the_listings_cycles_and_times(start_ns, step_ns):
+    from controller.motion import Write_To_Register
+    burst = _bursts_against_ticks_and_limits(Write_To_Register, start_ns, step_ns)
+    reference = _bursts_against_ticks_and_limits(_write_to_register_call_by_call, start_ns, step_ns)
+    assert burst == reference
+    cycles = [c for c in burst[0] if c[0] == "out"]
+    assert len(cycles) > 1000
+    # the ticker's cycles land inside bursts at every one of its 7 cycle boundaries
+    after = {cycles[i - 1][1:3] for i, c in enumerate(cycles) if c[1] == 0x310 and i > 0}
+    assert len(after) >= 14

@@ -8,7 +8,22 @@ interface plugin (entry point `robotbus`), so python-can's own tools attach to a
     python -m can.viewer -i robotbus -c runs/<run>/bus.sock
 
 Messages map as `wire.trace` documents (id = I/O address, is_rx = read). The monitor is passive:
-`send()` refuses, and a client that cannot keep up loses cycles (counted) rather than slowing the run.
+`send()` refuses. No client can harm the run:
+  * at most MAX_CLIENTS (16) monitors at once; one more is sent the notice b"!busy: ..." and closed
+    at once (so a thousand connections cost the controller no descriptors);
+  * a client that cannot keep up loses cycles (counted, per client and in `stats()`) instead of
+    slowing the run; one that takes nothing for STUCK_PUBLISHES flushes in a row is disconnected;
+  * at the end of the run each client gets b"!end: ..." (with the cycles it lost) and EOF;
+    `publish` after `close` does nothing.
+Packets starting with b"!" are such notices (UTF-8 text); every other packet is whole records.
+
+The client ends the python-can way and the command-line way at once: the end of the run is
+`RunEnded`, a `can.CanOperationError` that is also a `SystemExit` with code 0, because python-can's
+tools (can.logger, can.viewer) catch only KeyboardInterrupt around `recv`: so `can.logger` stops,
+closes its file and exits 0 with no traceback, while a program sees a `can.CanError`. A refusal
+is the same with exit code 1 and one line (`robotbus: busy: ...`). No run at the path is a plain
+`can.CanInitializationError` (python-can's CLI wraps any error of a bus's start in its own
+"Unable to instantiate bus" traceback; a program must get the error, not an exit).
 """
 from __future__ import annotations
 
@@ -22,43 +37,115 @@ from wire import messages as m
 from wire.channel import Listener
 from wire.trace import cycle_message
 
+MAX_CLIENTS = 16
+STUCK_PUBLISHES = 2000             # flushes (about one per 5 ms quantum: 10 s of virtual time)
+CHUNK = 60_000                     # bytes per packet, whole records (5000)
+NOTICE = b"!"
+
+
+class _Client:
+    def __init__(self, conn: socket.socket):
+        self.conn = conn
+        self.dropped = 0            # cycles this client lost
+        self.stalled = 0            # flushes in a row of which it took nothing
+
 
 class MonitorServer:
-    def __init__(self, path: str):
+    def __init__(self, path: str, max_clients: int = MAX_CLIENTS):
         self.listener = Listener(path)
         self.listener.sock.setblocking(False)
-        self.clients: list[socket.socket] = []
-        self.dropped = 0
+        self.max_clients = max_clients
+        self.clients: list[_Client] = []
+        self.accepted = self.refused = self.disconnected = self.dropped = 0
+        self.closed = False
 
     def _accept(self) -> None:
         while True:
             try:
                 conn, _ = self.listener.sock.accept()
-            except BlockingIOError:
+            except (BlockingIOError, InterruptedError):
                 return
+            except OSError:                        # EMFILE and the like: leave it in the backlog
+                return
+            if len(self.clients) >= self.max_clients:
+                _notify(conn, f"busy: {self.max_clients} monitor clients already attached (the limit)")
+                conn.close()
+                self.refused += 1
+                continue
             conn.setblocking(False)
-            self.clients.append(conn)
+            self.clients.append(_Client(conn))
+            self.accepted += 1
 
     def publish(self, cycles) -> None:
+        if self.closed:
+            return
         self._accept()
         if not self.clients:
             return
         data = b"".join(m.CYCLE.pack(m.CYCLE_READ if r else m.CYCLE_WRITE, v, a, t) for t, a, v, r in cycles)
-        for conn in list(self.clients):
-            for off in range(0, len(data), 60_000):
-                try:
-                    conn.send(data[off:off + 60_000])
-                except BlockingIOError:
-                    self.dropped += 1
-                except OSError:
-                    self.clients.remove(conn)
-                    conn.close()
-                    break
+        for client in list(self.clients):
+            self._send(client, data)
+
+    def _send(self, client: _Client, data: bytes) -> None:
+        took = False
+        for off in range(0, len(data), CHUNK):
+            chunk = data[off:off + CHUNK]
+            try:
+                client.conn.send(chunk)
+                took = True
+            except BlockingIOError:
+                lost = len(chunk) // m.CYCLE.size
+                client.dropped += lost
+                self.dropped += lost
+            except OSError:                         # the client went away
+                self._drop(client)
+                return
+        client.stalled = 0 if took else client.stalled + 1
+        if client.stalled >= STUCK_PUBLISHES:
+            self.disconnected += 1
+            self._drop(client)
+
+    def _drop(self, client: _Client) -> None:
+        self.clients.remove(client)
+        client.conn.close()
+
+    def stats(self) -> dict:
+        return {"monitor_clients": self.accepted, "monitor_refused": self.refused,
+                "monitor_disconnected": self.disconnected, "monitor_dropped_cycles": self.dropped}
 
     def close(self) -> None:
-        for conn in self.clients:
-            conn.close()
+        """Tell each client the run ended, then close everything; safe to call twice."""
+        if self.closed:
+            return
+        self.closed = True
+        for client in self.clients:
+            _notify(client.conn, f"end: the run ended; this monitor lost {client.dropped} cycles")
+            client.conn.close()
+        self.clients = []
         self.listener.close()
+
+
+def _notify(conn: socket.socket, text: str) -> None:
+    try:
+        conn.send(NOTICE + text.encode(), socket.MSG_DONTWAIT)
+    except OSError:                                  # full or gone: the EOF says enough
+        pass
+
+
+class RunEnded(can.CanOperationError, SystemExit):
+    """The run ended: a can error for programs, a quiet exit 0 for python-can's tools."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.code = 0
+
+
+class MonitorRefused(can.CanOperationError, SystemExit):
+    """The run refused this monitor (or sent what no run sends): exit 1 with one line."""
+
+    def __init__(self, message: str):
+        super().__init__(message)
+        self.code = f"robotbus: {message}"
 
 
 class RobotBusMonitor(can.BusABC):
@@ -66,7 +153,12 @@ class RobotBusMonitor(can.BusABC):
 
     def __init__(self, channel: str, **kwargs):
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        self.sock.connect(channel)
+        try:
+            self.sock.connect(channel)
+        except (OSError, ValueError) as exc:
+            self.sock.close()
+            raise can.CanInitializationError(f"robotbus: no run serves {channel!r} "
+                                             f"({getattr(exc, 'strerror', None) or exc})") from None
         self._queue: collections.deque[can.Message] = collections.deque()
         self.channel_info = f"robot ISA bus monitor at {channel}"
         super().__init__(channel=channel, **kwargs)
@@ -76,13 +168,28 @@ class RobotBusMonitor(can.BusABC):
             ready, _, _ = select.select([self.sock], [], [], timeout)
             if not ready:
                 return None, False
-            data = self.sock.recv(1 << 16)
-            if not data:
-                raise can.CanOperationError("the run ended")
-            for off in range(0, len(data), m.CYCLE.size):
-                kind, value, address, t = m.CYCLE.unpack_from(data, off)
-                self._queue.append(cycle_message(t, address, value, kind == m.CYCLE_READ))
+            self._take(self._recv())
         return self._queue.popleft(), False
+
+    def _recv(self) -> bytes:
+        try:
+            data = self.sock.recv(1 << 16)
+        except OSError as exc:
+            raise RunEnded(f"the run's bus monitor went away ({exc.strerror})") from None
+        if not data:
+            raise RunEnded("the run ended (its controller closed the bus monitor)")
+        return data
+
+    def _take(self, data: bytes) -> None:
+        if data[:1] == NOTICE:
+            text = data[1:].decode("utf-8", "replace")
+            if text.startswith("end:"):
+                raise RunEnded(text[4:].strip())
+            raise MonitorRefused(text)
+        if len(data) % m.CYCLE.size:
+            raise MonitorRefused(f"a packet of {len(data)} bytes is not whole cycle records")
+        for kind, value, address, t in m.CYCLE.iter_unpack(data):
+            self._queue.append(cycle_message(t, address, value, kind == m.CYCLE_READ))
 
     def send(self, msg, timeout=None):
         raise can.CanOperationError("the robot bus monitor is passive")

@@ -148,8 +148,8 @@ def _cross(a, b):
     return a[..., 0] * b[..., 1] - a[..., 1] * b[...,0]
 
 
-class SonarAcoustics:
-    """The room as the transducers hear it."""
+class ReferenceAcoustics:
+    """The room as the transducers hear it: every path over every face (pair), dense arrays."""
 
     def __init__(self, room, cfg: dict, seed: int):
         self.cfg = cfg
@@ -592,4 +592,361 @@ class SonarAcoustics:
         for d in delays.tolist():               # the module resolves echoes 3 in (0.44 ms) apart
             if not out or d - out[-1] >= MULTI_ECHO_NS:
                 out.append(d)
+        return out
+
+
+
+# -- the fast path: the same paths, with the faces that cannot be heard culled before the geometry
+CULL_DB = 0.5                 # extra slack on every level bound (rounding of the bounds themselves)
+CULL_DEG = 0.2                # the same on every least angle off the axis
+BOX_TOL_M = 1e-3              # face and leg bounding boxes grown by this for the occlusion test
+
+
+class SonarAcoustics(ReferenceAcoustics):
+    """The reference's paths and arithmetic, but only over faces (face pairs, vertices, legs)
+    that can pass the keep test of `echoes`: a path is kept only if its level exceeds
+    M(path / 2) - 5 sigma - 1 dB, and its level is at most the transmit pattern's largest value
+    over the first face plus the receive pattern's over the last face plus the losses, at a
+    path no shorter than the distances to those faces. Candidates are enumerated in the
+    reference's order and evaluated by the same expressions, so the kept paths, their floats
+    and the noise draws are the same; face pairs are built only where the bound allows (no
+    dense faces x faces tables), and occlusion tests only faces whose box meets the leg's."""
+
+    def __init__(self, room, cfg: dict, seed: int):
+        super().__init__(room, cfg, seed)
+        self._pat_sup = np.maximum.accumulate(self._pat[::-1])[::-1]     # best pattern at >= theta
+        self._slack = 5 * cfg["sonar_amp_sigma_db"] + 1.0 + CULL_DB
+        self._len2 = (self.e ** 2).sum(axis=1)
+        self._lo = np.minimum(self.a, self.b) - BOX_TOL_M
+        self._hi = np.maximum(self.a, self.b) + BOX_TOL_M
+        self._reached: dict = {}
+
+    def _faces_facing(self):
+        return None                     # computed per face pair where a corner needs it
+
+    def _facing_pairs(self, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The reference's (pos, neg)[i, j] for the pairs (i, j) only."""
+        ends = np.stack([self.a[j], self.b[j]], axis=1)                  # (S, 2 ends, 2)
+        side = ((ends - self.a[i][:, None, :]) * self.n[i][:, None, :]).sum(-1)
+        return (side > EPS).any(axis=1), (side < -EPS).any(axis=1)
+
+    def _need(self, r) -> np.ndarray:
+        """The level a path of half length >= r must exceed to be kept (less the cull slack)."""
+        return threshold_db(r) - self._slack
+
+    def _reach(self, p: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For transducers at p facing f (K, 2) and every face (N): the least distance to the face,
+        the largest one-way pattern (dB) toward any point of it and the least angle off the axis
+        (deg) of its points, (K, N) each (the last few kept: every kind asks for the same rows)."""
+        key = (p.tobytes(), f.tobytes())
+        if key in self._reached:
+            return self._reached[key]
+        ap = self.a[None] - p[:, None, :]
+        bp = self.b[None] - p[:, None, :]
+        e = self.e[None]
+        s = np.clip(-(ap * e).sum(-1) / self._len2[None], 0.0, 1.0)
+        near = ap + s[..., None] * e
+        dist = np.hypot(near[..., 0], near[..., 1])
+        fx, fy = f[:, 0, None], f[:, 1, None]
+
+        def off_axis(v):
+            nv = np.maximum(np.hypot(v[..., 0], v[..., 1]), 1e-12)
+            return np.degrees(np.arccos(np.clip((v[..., 0] * fx + v[..., 1] * fy) / nv, -1.0, 1.0)))
+
+        theta = np.minimum(off_axis(ap), off_axis(bp))     # the least angle is at an end ...
+        den = fx * e[..., 1] - fy * e[..., 0]
+        ok = np.abs(den) > 1e-12
+        den = np.where(ok, den, 1.0)
+        along = (ap[..., 0] * e[..., 1] - ap[..., 1] * e[..., 0]) / den
+        u = (ap[..., 0] * fy - ap[..., 1] * fx) / den
+        on_axis = ok & (along >= 0) & (u >= -1e-9) & (u <= 1 + 1e-9)
+        theta = np.where(on_axis | (dist < 1e-9), 0.0, theta)   # ... unless the axis meets the face
+        step = self._theta[1] - self._theta[0]
+        idx = np.clip(((theta - CULL_DEG) / step).astype(int), 0, len(self._pat_sup) - 1)
+        if len(self._reached) > 4:
+            self._reached.clear()
+        self._reached[key] = dist, self._pat_sup[idx], theta
+        return self._reached[key]
+
+    # -- candidate paths, culled
+    def _plane(self, pt, ft, pr, fr, slot):
+        if len(self.a) == 0:
+            return []
+        dt, bt, _ = self._reach(pt, ft)
+        dr, br, _ = self._reach(pr, fr)
+        ki, wi = np.nonzero(bt + br + self.refl[None] > self._need((dt + dr) / 2))
+        if len(ki) == 0:
+            return []
+        a, n, e = self.a[wi], self.n[wi], self.e[wi]
+        p0, q0 = pt[ki], pr[ki]
+        dist_t = ((p0 - a) * n).sum(-1)
+        dist_r = ((q0 - a) * n).sum(-1)
+        img = p0 - 2 * dist_t[..., None] * n
+        d = q0 - img
+        den = _cross(d, e)
+        ok = (np.abs(den) > 1e-12) & (dist_t * dist_r > 0) & (np.abs(dist_t) > EPS)
+        den = np.where(ok, den, 1.0)
+        ai = a - img
+        t = _cross(ai, e) / den
+        u = _cross(ai, d) / den
+        ok &= (u >= 0) & (u <= 1) & (t > 0) & (t < 1)
+        sel = np.nonzero(ok)[0]
+        if len(sel) == 0:
+            return []
+        ki, wi = ki[sel], wi[sel]
+        pnt = img[sel] + t[sel, None] * d[sel]
+        path = np.linalg.norm(d[sel], axis=1)
+        level = (self.pattern(pt[ki], ft[ki], pnt) + self.pattern(pr[ki], fr[ki], pnt) + self.refl[wi])
+        return [(slot[ki], path, level, [(pt[ki], pnt), (pnt, pr[ki])])]
+
+    def _corner_pairs(self, pt, ft, pr, fr):
+        """(pair, face 1, face 2) rows that the level bound lets through, in the reference's order."""
+        dt, bt, _ = self._reach(pt, ft)
+        dr, br, _ = self._reach(pr, fr)
+        b1, b2 = bt + self.refl[None], br + self.refl[None]
+        mono = np.all(pt == pr, axis=1)
+        rows = []
+        for k in range(len(pt)):
+            f1 = np.nonzero(b1[k] + b2[k].max() > self._need(dt[k] / 2))[0]
+            f2 = np.nonzero(b2[k] + b1[k].max() > self._need(dr[k] / 2))[0]
+            if len(f1) == 0 or len(f2) == 0:
+                continue
+            ok = (b1[k, f1][:, None] + b2[k, f2][None, :]
+                  > self._need((dt[k, f1][:, None] + dr[k, f2][None, :]) / 2))
+            ok &= (f1[:, None] < f2[None, :]) if mono[k] else (f1[:, None] != f2[None, :])
+            i, j = np.nonzero(ok)
+            rows.append((np.full(len(i), k), f1[i], f2[j]))
+        if not rows:
+            return None
+        return tuple(np.concatenate(x) for x in zip(*rows))
+
+    def _corner(self, pt, ft, pr, fr, slot):
+        if len(self.a) < 2:
+            return []
+        rows = self._corner_pairs(pt, ft, pr, fr)
+        if rows is None or len(rows[0]) == 0:
+            return []
+        kk, w1, w2 = rows
+        a1, n1, e1 = self.a[w1], self.n[w1], self.e[w1]
+        a2, n2, e2 = self.a[w2], self.n[w2], self.e[w2]
+        p0, q0 = pt[kk], pr[kk]
+        d1 = ((p0 - a1) * n1).sum(-1)
+        im1 = p0 - 2 * d1[:, None] * n1
+        d2 = ((im1 - a2) * n2).sum(-1)
+        im2 = im1 - 2 * d2[:, None] * n2
+        dd = q0 - im2
+        den = _cross(dd, e2)
+        ok = np.abs(den) > 1e-12
+        den = np.where(ok, den, 1.0)
+        t2 = _cross(a2 - im2, e2) / den
+        u2 = _cross(a2 - im2, dd) / den
+        ok &= (u2 >= -EPS) & (u2 <= 1 + EPS) & (t2 > 0) & (t2 < 1)
+        p2 = im2 + t2[:, None] * dd
+        de = p2 - im1
+        den1 = _cross(de, e1)
+        ok &= np.abs(den1) > 1e-12
+        den1 = np.where(np.abs(den1) > 1e-12, den1, 1.0)
+        t1 = _cross(a1 - im1, e1) / den1
+        u1 = _cross(a1 - im1, de) / den1
+        ok &= (u1 >= -EPS) & (u1 <= 1 + EPS) & (t1 > 0) & (t1 < 1 + EPS)
+        p1 = im1 + t1[:, None] * de
+        ok &= (np.abs(d1) > EPS) & (d1 * ((p2 - a1) * n1).sum(-1) >= -EPS)
+        ok &= ((p1 - a2) * n2).sum(-1) * ((q0 - a2) * n2).sum(-1) >= -EPS
+        s1 = d1 > 0
+        s2 = ((q0 - a2) * n2).sum(-1) > 0
+        pos12, neg12 = self._facing_pairs(w1, w2)
+        pos21, neg21 = self._facing_pairs(w2, w1)
+        ok &= np.where(s1, pos12, neg12) & np.where(s2, pos21, neg21)
+        idx = np.nonzero(ok)[0]
+        if len(idx) == 0:
+            return []
+        kk, w1, w2, p1, p2 = kk[idx], w1[idx], w2[idx], p1[idx], p2[idx]
+        path = np.linalg.norm(dd[idx], axis=1)
+        level = (self.pattern(pt[kk], ft[kk], p1) + self.pattern(pr[kk], fr[kk], p2)
+                 + self.refl[w1] + self.refl[w2])
+        return [(slot[kk], path, level, [(pt[kk], p1), (p1, p2), (p2, pr[kk])])]
+
+    def _edges(self, pt, ft, pr, fr, slot):
+        if len(self.verts) == 0:
+            return []
+        best = 2 * self._pat_sup[0] + self.cfg["sonar_edge_db"]
+        kk, vi = np.nonzero(self._edge_bound(pt, pr, best))
+        if len(kk) == 0:
+            return []
+        v = self.verts[vi]
+        path = np.linalg.norm(v - pt[kk], axis=1) + np.linalg.norm(v - pr[kk], axis=1)
+        r = np.maximum(path / 2, 0.1)
+        level = (self.pattern(pt[kk], ft[kk], v) + self.pattern(pr[kk], fr[kk], v)
+                 + self.cfg["sonar_edge_db"] - 20.0 * np.log10(r / 0.3))
+        return [(slot[kk], path, level, [(pt[kk], v), (v, pr[kk])])]
+
+    def _edge_bound(self, pt, pr, best):
+        """(K, V): vertices whose edge echo could be kept, judged by range alone."""
+        v = self.verts[None]
+        half = (np.hypot(*(v - pt[:, None, :]).transpose(2, 0, 1))
+                + np.hypot(*(v - pr[:, None, :]).transpose(2, 0, 1))) / 2
+        return best - 20.0 * np.log10(np.maximum(half, 0.1) / 0.3) > self._need(half)
+
+    def _cylinder_rows(self, ps, fs, pq, fq, ci):
+        """_cylinder_core for given (row, circle) pairs: specular point, path, level."""
+        c, rad = self.cc[ci], self.cr[ci]
+        ut = ps - c
+        ur = pq - c
+        bis = ut / np.linalg.norm(ut, axis=1)[:, None] + ur / np.linalg.norm(ur, axis=1)[:, None]
+        bis /= np.maximum(np.linalg.norm(bis, axis=1), 1e-12)[:, None]
+        p = c + rad[:, None] * bis
+        path = np.linalg.norm(p - ps, axis=1) + np.linalg.norm(p - pq, axis=1)
+        level = (self.pattern(ps, fs, p) + self.pattern(pq, fq, p) + self.crefl[ci]
+                 + 10.0 * np.log10(rad / (rad + path / 2)))
+        return p, path, level
+
+    def _circle_half(self, pt, pr) -> np.ndarray:
+        """(K, C): a lower bound of half of any path from pt to a circle and on to pr."""
+        gap = lambda p: np.hypot(*(self.cc[None] - p[:, None, :]).transpose(2, 0, 1)) - self.cr[None]
+        return np.maximum((gap(pt) + gap(pr)) / 2, 0.0)
+
+    def _wall_cylinders(self, pt, ft, pr, fr, slot):
+        nw = len(self.a)
+        if len(self.cr) == 0 or nw == 0:
+            return []
+        dt, bt, _ = self._reach(pt, ft)
+        dr, br, _ = self._reach(pr, fr)
+        hc = self._circle_half(pt, pr)[:, None, :]                      # (K, 1, C)
+        rad, top = self.cr[None, None, :], self._pat_sup[0]
+        out = []
+        for img_t, img_r in ((True, False), (False, True), (True, True)):
+            half = np.maximum(hc, ((dt * img_t + dr * img_r) / 2)[..., None])
+            best = ((bt if img_t else top) + (br if img_r else top)
+                    + self.refl * (int(img_t) + int(img_r)))[..., None] + self.crefl[None, None, :]
+            kp, wf, ci = np.nonzero(best + 10.0 * np.log10(rad / (rad + half)) > self._need(half))
+            if len(kp) == 0:
+                continue
+            it, ift, dtf = self._mirror_faces(pt[kp], ft[kp], wf)
+            ir, ifr, drf = self._mirror_faces(pr[kp], fr[kp], wf)
+            ps, fs = (it, ift) if img_t else (pt[kp], ft[kp])
+            pq, fq = (ir, ifr) if img_r else (pr[kp], fr[kp])
+            p, path, level = self._cylinder_rows(ps, fs, pq, fq, ci)
+            front = ((self.cc[ci] - self.a[wf]) * self.n[wf]).sum(-1)
+            tx, ok_t = self._legs_to(pt[kp], it, dtf, p, wf, front, img_t)
+            rx, ok_r = self._legs_to(pr[kp], ir, drf, p, wf, front, img_r)
+            ok = ok_t & ok_r
+            legs = tx + [(b, a) for a, b in reversed(rx)]
+            level = level + self.refl[wf] * (int(img_t) + int(img_r))
+            idx = np.nonzero(ok)[0]
+            if len(idx):
+                out.append((slot[kp[idx]], path[idx], level[idx], [(a[idx], b[idx]) for a, b in legs]))
+        return out
+
+    def _wall_wall_rows(self, pt, ft, pr, fr):
+        """(pair, face 1, face 2, circle) rows of order-3 paths the level bound lets through, in the
+        reference's order. Both legs meet face 1 first, so its patterns and distances bound the
+        level; half the path is also at least both distances to face 2 and to the circle."""
+        dt, bt, _ = self._reach(pt, ft)
+        dr, br, _ = self._reach(pr, fr)
+        h = (dt + dr) / 2
+        hc = self._circle_half(pt, pr)
+        first = bt + br + 2 * self.refl[None]
+        rows = []
+        for k in range(len(pt)):
+            for c in range(len(self.cr)):
+                rad, g = self.cr[c], first[k] + self.crefl[c]
+                hk = np.maximum(h[k], hc[k, c])
+                spread = 10.0 * np.log10(rad / (rad + hk))
+                f1 = np.nonzero(g + spread > self._need(hk))[0]
+                if len(f1) == 0:
+                    continue
+                f2 = np.nonzero(g[f1].max() + spread > self._need(hk))[0]
+                half = np.maximum(hk[f1][:, None], hk[f2][None, :])
+                ok = (g[f1][:, None] + 2 * self.refl[f2][None, :] + 10.0 * np.log10(rad / (rad + half))
+                      > self._need(half)) & (f1[:, None] != f2[None, :])
+                i, j = np.nonzero(ok)
+                rows.append((np.full(len(i), k), f1[i], f2[j], np.full(len(i), c)))
+        if not rows:
+            return None
+        kp, w1, w2, ci = (np.concatenate(x) for x in zip(*rows))
+        order = np.lexsort((ci, w2, w1, kp))
+        return kp[order], w1[order], w2[order], ci[order]
+
+    def _wall_wall_cylinders(self, pt, ft, pr, fr, slot):
+        if len(self.cr) == 0 or len(self.a) < 2:
+            return []
+        rows = self._wall_wall_rows(pt, ft, pr, fr)
+        if rows is None or len(rows[0]) == 0:
+            return []
+        kp, w1, w2, ci = rows
+        it1, ift1, _ = self._mirror_faces(pt[kp], ft[kp], w1)
+        ir1, ifr1, _ = self._mirror_faces(pr[kp], fr[kp], w1)
+        it2, ift2, _ = self._mirror_faces(it1, ift1, w2)
+        ir2, ifr2, _ = self._mirror_faces(ir1, ifr1, w2)
+        p, path, level = self._cylinder_rows(it2, ift2, ir2, ifr2, ci)
+        f1, f2 = w1, w2
+        ok = ((self.cc[ci] - self.a[f2]) * self.n[f2]).sum(-1) * ((it1 - self.a[f2]) * self.n[f2]).sum(-1) > 0
+        legs = []
+        for img2, img1, end in ((it2, it1, pt), (ir2, ir1, pr)):
+            q2, good2 = self._crossing_faces(img2, p, f2)
+            q1, good1 = self._crossing_faces(img1, q2, f1)
+            ok &= good1 & good2
+            legs.append([(end[kp], q1), (q1, q2), (q2, p)])
+        idx = np.nonzero(ok)[0]
+        if len(idx) == 0:
+            return []
+        level = level + 2 * (self.refl[f1] + self.refl[f2])
+        legs = [(a[idx], b[idx]) for a, b in legs[0] + legs[1]]
+        return [(slot[kp[idx]], path[idx], level[idx], legs)]
+
+    def _diffuse_points(self, ps, fs):
+        """The reference's first hits of the beam rays, over the faces the ray fan can reach."""
+        k, nr = len(ps), len(self._rays)
+        dist, _, theta = self._reach(ps, fs)
+        fan = np.degrees(np.abs(self._rays).max()) + 0.5
+        cand = np.nonzero(((dist <= 2 * MAX_RANGE_M) & (theta <= fan)).any(axis=0))[0]
+        empty = np.zeros(0, dtype=int)
+        if len(cand) == 0:
+            return empty, np.zeros((0, 2)), empty
+        kk = np.repeat(np.arange(k), nr)
+        ang = np.arctan2(fs[kk, 1], fs[kk, 0]) + np.tile(self._rays, k)
+        d = np.stack([np.cos(ang), np.sin(ang)], axis=1) * 2 * MAX_RANGE_M
+        p0 = ps[kk]
+        a, e = self.a[cand], self.e[cand]
+        ap = a[None] - p0[:, None, :]
+        den = _cross(d[:, None, :], e[None])
+        okd = np.abs(den) > 1e-12
+        den = np.where(okd, den, 1.0)
+        t = _cross(ap, e[None]) / den
+        u = _cross(ap, d[:, None, :]) / den
+        t = np.where(okd & (u >= 0) & (u <= 1) & (t > 1e-6), t, np.inf)
+        wi = np.argmin(t, axis=1)                  # ties go to the lowest face index, as over all
+        tmin = t[np.arange(len(kk)), wi]
+        wi = cand[wi]
+        idx = np.nonzero(np.isfinite(tmin) & self.rough[wi])[0]
+        return kk[idx], p0[idx] + tmin[idx, None] * d[idx], wi[idx]
+
+    def blocked(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """The reference's test, of each leg against the faces whose box meets the leg's only."""
+        if len(p) == 0:
+            return np.zeros(0, dtype=bool)
+        out = np.zeros(len(p), dtype=bool)
+        if len(self.a):
+            lo, hi = np.minimum(p, q), np.maximum(p, q)
+            meet = ((lo[:, None, 0] <= self._hi[None, :, 0]) & (hi[:, None, 0] >= self._lo[None, :, 0])
+                    & (lo[:, None, 1] <= self._hi[None, :, 1]) & (hi[:, None, 1] >= self._lo[None, :, 1]))
+            li, fj = np.nonzero(meet)
+            d = (q - p)[li]
+            ap = self.a[fj] - p[li]
+            e = self.e[fj]
+            den = _cross(d, e)
+            ok = np.abs(den) > 1e-12
+            den = np.where(ok, den, 1.0)
+            t = _cross(ap, e) / den
+            u = _cross(ap, d) / den
+            hit = ok & (t > 1e-4) & (t < 1 - 1e-4) & (u >= -EPS) & (u <= 1 + EPS)
+            out[li[hit]] = True
+        if len(self.cr):
+            dd = q - p
+            l2 = np.maximum((dd ** 2).sum(axis=1), 1e-12)
+            cp = self.cc[None, :, :] - p[:, None, :]
+            tc = np.clip((cp * dd[:, None, :]).sum(axis=2) / l2[:, None], 0.0, 1.0)
+            near = p[:, None, :] + tc[..., None] * dd[:, None, :]
+            dist = np.linalg.norm(near - self.cc[None, :, :], axis=2)
+            out |= ((dist < self.cr[None, :] - 1e-6) & (tc > 1e-4) & (tc < 1 - 1e-4)).any(axis=1)
         return out

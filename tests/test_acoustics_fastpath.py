@@ -1,0 +1,77 @@
+"""The fast acoustics (culled faces, sparse face pairs, boxed occlusion) against the reference.
+
+Both models get the same seed and the same stream of pings at random free poses, in every shipped
+room and in generated rooms of 40 and 400 faces (a furnished hall; a box cut into many collinear
+faces, where everything is in range); every ping's echo delays must be the same integers, which
+also holds the noise generators to the same draws in the same order. Each kind of path is also
+compared after the keep test of `echoes`, so a difference names the kind that made it.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from wire.bench_acoustics import dense_toml, hall_toml, load_text, random_pings
+from world.room import load_room, shipped_rooms
+from world.sonar import ReferenceAcoustics, SonarAcoustics, threshold_db
+from world.world import make_config
+
+KINDS = ("_plane", "_corner", "_edges", "_cylinders", "_wall_cylinders", "_diffuse",
+         "_wall_wall_cylinders", "_floor")
+
+
+def kept(ac, kind: str, sensors) -> list[tuple]:
+    """The kind's candidates that pass the level part of echoes' keep test, in order."""
+    n = len(sensors)
+    pos = np.array([[s[1], s[2]] for s in sensors], dtype=float)
+    face = np.array([[math.cos(s[3]), math.sin(s[3])] for s in sensors], dtype=float)
+    ti, ri = (x.ravel() for x in np.meshgrid(np.arange(n), np.arange(n), indexing="ij"))
+    out = []
+    sigma = ac.cfg["sonar_amp_sigma_db"]
+    for code, path, level, legs in getattr(ac, kind)(pos[ti], face[ti], pos[ri], face[ri], ri + n * ti):
+        keep = level > threshold_db(path / 2) - 5 * sigma - 1.0
+        out.append((code[keep].tolist(), path[keep].tolist(), level[keep].tolist(),
+                    [(a[keep].tolist(), b[keep].tolist()) for a, b in legs]))
+    return [g for g in out if g[0]]
+
+
+def compare(room, pings: int, seed: int = 1, by_kind: bool = True) -> int:
+    cfg = make_config(None)
+    ref, fast = ReferenceAcoustics(room, cfg, seed), SonarAcoustics(room, cfg, seed)
+    heard = 0
+    for i, sensors in enumerate(random_pings(room, pings, seed)):
+        if by_kind:
+            for kind in KINDS:
+                assert kept(fast, kind, sensors) == kept(ref, kind, sensors), (room.name, i, kind)
+        got, want = fast.echoes(sensors), ref.echoes(sensors)
+        assert got == want, (room.name, i, sensors)
+        heard += sum(len(e) for e in want)
+    return heard
+
+
+@pytest.mark.parametrize("name", shipped_rooms())
+def test_shipped_rooms_ping_for_ping(name):
+    assert compare(load_room(name), pings=60) > 60          # and the pings hear something
+
+
+@pytest.mark.parametrize("walls", [40, 400])
+def test_generated_halls_ping_for_ping(walls):
+    room = load_text(hall_toml(walls))
+    assert len(room.segments()) == walls
+    assert compare(room, pings=30 if walls == 40 else 8, by_kind=walls == 40) > 30
+
+
+def test_dense_box_ping_for_ping():
+    room = load_text(dense_toml(40))
+    assert compare(room, pings=30) > 30
+
+
+def test_the_fast_model_keeps_no_face_pair_table():
+    """Memory linear in faces: no dense faces x faces array at construction."""
+    cfg = make_config(None)
+    room = load_text(hall_toml(400))
+    assert SonarAcoustics(room, cfg, 1)._facing is None
+    pos, neg = ReferenceAcoustics(room, cfg, 1)._facing
+    assert pos.shape == (400, 400)

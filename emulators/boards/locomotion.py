@@ -17,6 +17,13 @@ chip held at 0 or 1 whoever drives it, as a short to ground or Vcc, or a cut str
 HCTL input's pull-up holds high. The chip sees the stuck level on outputs and the PPI reads it
 on inputs; `on_line_fault(net, before, after)` is told each time it changes what crosses.
 
+Fast path (`fast_path=True`, the default): each PPI port is wired straight to its nets, the
+strobe port's 256 levels decoded once into each chip's (ALE, CS, RW, OE), and each ISA address
+to its PPI register. A port with a stuck net, a floating strobe, a partly driven AD bus, a pin
+log (`on_pin`), or `fast_path=False` takes `_output`, the reference path, which does all of it.
+Both give the same reads, events and chip state (tests/test_locomotion_fastpath.py replays
+recorded and generated bus streams through both).
+
 Board policies, each reported as a protocol event on wire "locomotion":
 * "strobe-floating": a strobe bit whose port bit is an input; the HCTL sees it high (idle).
 * "ad-partially-driven": one AD nibble driven, the other floating (reads as 1s on the chip side).
@@ -104,13 +111,14 @@ class _StrobePort(NamedTuple):
 
 class LocomotionBoard:
     def __init__(self, sched, events, platform: dict | None = None, policy: str = "tolerant",
-                 on_motor=None, on_pin=None):
+                 on_motor=None, on_pin=None, fast_path: bool = True):
         plat = platform or platform_mod.load()
         cfg = plat["locomotion"]
         self.sched = sched
         self.events = events
         self.on_motor = on_motor
-        self.on_pin = on_pin                    # on_pin(net, level, width): for waveform traces
+        self._fast_path = fast_path             # False: every port change takes `_output`
+        self._on_pin = on_pin                   # on_pin(net, level, width): for waveform traces
         self.on_line_fault = None
         self._stuck: dict[tuple[str, str], tuple[int, int]] = {}    # (ppi, port) -> (mask, levels)
         self.wiring = _Wiring(cfg)
@@ -124,17 +132,19 @@ class LocomotionBoard:
                                    events=sink,
                                    on_pwm=lambda d, s: self._motor_changed("right", d, s))
         self.hctl = {"left": self.hctl_left, "right": self.hctl_right}
-        self.ppi1 = Ppi8255("ppi1", events=sink, read_pins=partial(self._pins, "ppi1"),
-                            on_output=partial(self._output, "ppi1"))
-        self.ppi2 = Ppi8255("ppi2", events=sink, read_pins=partial(self._pins, "ppi2"),
-                            on_output=partial(self._output, "ppi2"))
+        self.ppi1 = Ppi8255("ppi1", events=sink, read_pins=partial(self._pins, "ppi1"))
+        self.ppi2 = Ppi8255("ppi2", events=sink, read_pins=partial(self._pins, "ppi2"))
         self.ppi = {"ppi1": self.ppi1, "ppi2": self.ppi2}
         # The wiring is fixed from here on: resolve it once, not on every bus cycle.
         self._address_map = self._address_table()
+        self._writers = {address: self.ppi[chip].writer(offset)
+                         for address, (chip, offset) in self._address_map.items()}
         self._port_drivers = {(ppi, port): self._drivers_for((ppi, port))
                               for ppi in self.ppi for port in PORTS}
+        self._fast_drivers = {key: self._fast_driver_for(key) for key in self._port_drivers}
         self._port_pins = {(ppi, port): self._pin_reader_for((ppi, port))
                            for ppi in self.ppi for port in PORTS}
+        self._connect_ports()
 
     # ---- ISA side -------------------------------------------------------------------------------
     def io_read(self, address: int) -> int:
@@ -144,9 +154,11 @@ class LocomotionBoard:
 
     def io_write(self, address: int, value: int) -> None:
         self._counts["io_writes"] += 1
-        hit = self._address_map.get(address) or self._not_decoded(address)
-        if hit:
-            self.ppi[hit[0]].write(hit[1], value & 0xFF)
+        write = self._writers.get(address)
+        if write is None:
+            self._not_decoded(address)
+        else:
+            write(value & 0xFF)
 
     def _decode(self, plat: dict) -> list[tuple[int, int, str]]:
         segs = [(s["base"], s["size"], s["chip"]) for s in plat["isa"]["segments"]
@@ -190,11 +202,13 @@ class LocomotionBoard:
         """Hold the net on `ppi` port `port` bit `bit` at `level` from now on."""
         mask, levels = self._stuck.get((ppi, port), (0, 0))
         self._stuck[ppi, port] = (mask | 1 << bit, (levels & ~(1 << bit)) | level << bit)
+        self._connect_ports()
         self._redrive(ppi, port)
 
     def unstick(self, ppi: str, port: str, bit: int) -> None:
         mask, levels = self._stuck.get((ppi, port), (0, 0))
         self._stuck[ppi, port] = (mask & ~(1 << bit), levels & ~(1 << bit))
+        self._connect_ports()
         self._redrive(ppi, port)
 
     def _redrive(self, ppi: str, port: str) -> None:
@@ -211,6 +225,74 @@ class LocomotionBoard:
         return after, driven | mask
 
     # ---- nets -----------------------------------------------------------------------------------
+    @property
+    def on_pin(self):
+        return self._on_pin
+
+    @on_pin.setter
+    def on_pin(self, callback) -> None:
+        self._on_pin = callback
+        self._connect_ports()
+
+    def _connect_ports(self) -> None:
+        """Each PPI port's output signal to its nets: the fast driver while nothing needs the
+        reference path's extras (pin log, stuck nets), else `_output`."""
+        for (ppi, port), fast in self._fast_drivers.items():
+            plain = (self._fast_path and fast is not None and self._on_pin is None
+                     and not self._stuck.get((ppi, port), (0,))[0])
+            self.ppi[ppi].connect(port, fast if plain else partial(self._output, ppi, port))
+
+    def _fast_driver_for(self, key: tuple[str, str]):
+        """`_output` for port `key` without pin log or stuck nets, as one callable(value, mask);
+        None when the reference path must run (strobes of one chip split over ports)."""
+        drivers = []
+        if key in self.wiring.strobes:
+            strobe_port = self._strobe_port(self.wiring.strobes[key])
+            if not all(side.all_bits for side in strobe_port.sides):
+                return None
+            drivers.append(self._fast_strobes(strobe_port))
+        for side, ad_port in self.wiring.ad.items():
+            if ad_port == key:
+                drivers.append(self._fast_ad(side))
+        if key in self.wiring.status:
+            drivers.append(self._status_driver(key))
+        if len(drivers) == 1:
+            return drivers[0]
+        drivers = tuple(drivers)
+
+        def drive_all(value: int, mask: int) -> None:
+            for drive in drivers:
+                drive(value, mask)
+        return drive_all
+
+    def _fast_strobes(self, port: _StrobePort):
+        """`_drive_strobes` for a port carrying all four strobes of each of its chips: each
+        port level decoded once, here, into the (ALE, CS, RW, OE) tuple each chip gets."""
+        chips = [self.hctl[side.side] for side in port.sides]
+        table = [tuple((chip, tuple(levels >> bit & 1 for bit in side.all_bits))
+                       for chip, side in zip(chips, port.sides)) for levels in range(256)]
+        bits = port.bits
+
+        def drive_strobes(value: int, mask: int) -> None:
+            if mask & bits != bits:
+                self._drive_strobes(port, value, mask)     # a floating strobe: reported there
+                return
+            for chip, levels in table[value | (0xFF ^ mask)]:
+                # Most writes move one chip's strobes only; the other chip has nothing to see.
+                if levels != chip.strobe_levels:
+                    chip.set_strobe_levels(levels)
+        return drive_strobes
+
+    def _fast_ad(self, side: str):
+        set_ad = self.hctl[side].set_ad
+
+        def drive_ad(value: int, mask: int) -> None:
+            if mask == 0xFF:
+                set_ad(value)
+            else:
+                self._drive_ad(side, value, mask)
+        return drive_ad
+
     def _output(self, ppi: str, port: str, value: int, mask: int) -> None:
         if self._stuck and self._stuck.get((ppi, port), (0,))[0]:
             value, mask = self._stuck_lines(ppi, port, value, mask)
@@ -229,9 +311,12 @@ class LocomotionBoard:
             if ad_port == key:
                 drivers.append(partial(self._drive_ad, side))
         if key in self.wiring.status:
-            drivers.append(partial(self._check_status_nets, f"{key[0]}_port{key[1].lower()}",
-                                   sum(1 << bit for bit in self.wiring.status[key])))
+            drivers.append(self._status_driver(key))
         return tuple(drivers)
+
+    def _status_driver(self, key: tuple[str, str]):
+        return partial(self._check_status_nets, f"{key[0]}_port{key[1].lower()}",
+                       sum(1 << bit for bit in self.wiring.status[key]))
 
     @staticmethod
     def _strobe_port(nets: dict[int, tuple[str, str]]) -> _StrobePort:

@@ -15,7 +15,8 @@ spec/robot.md §3, which the thesis listing (App. 4 Write_To_Register / Read_Reg
 * strobes changed in one `set_strobes` call change together: each edge is judged on the other
   lines' new levels.
 
-Pins modelled: AD0-7 (`set_ad` / `ad_out`), ALE, CS, R/W, OE (`set_strobes`), CHA/CHB as an
+Pins modelled: AD0-7 (`set_ad` / `ad_out`), ALE, CS, R/W, OE (`set_strobes`, or
+`set_strobe_levels((ALE, CS, RW, OE))` from a board that decodes its port once), CHA/CHB as an
 absolute quadrature count (`set_encoder`), PULSE/SIGN as PWM duty and sign (`pwm_duty`, `sign`,
 `on_pwm`), PROF, INIT/IDLE. MC0-7 are R08H.
 
@@ -61,6 +62,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
+from types import SimpleNamespace
 
 MASK24 = 0xFFFFFF
 PWM_PERIOD_CLOCKS = 100          # f_PWM = f_clk / 100 (thesis 3.8.10)
@@ -213,6 +215,12 @@ _STATUS_PROFILE, _STATUS_INIT_IDLE = int(Status.PROFILE), int(Status.INIT_IDLE)
 _STATUS_PINS_CLEAR = int(Status.STOP_CLEAR | Status.LIMIT_CLEAR)
 _SIGN_REVERSAL_INHIBIT = int(Status.SIGN_REVERSAL_INHIBIT)
 DOCUMENTED = {int(r) for r in Reg}
+# The same names for the hot paths: reading `Reg.X` or `Mode.X` off an enum class costs several
+# times a plain attribute read in Python 3.11. `_R`/`_C` hold ints, `_M`/`_P` the members.
+_R = SimpleNamespace(**{r.name: int(r) for r in Reg})
+_C = SimpleNamespace(**{c.name: int(c) for c in Command})
+_M = SimpleNamespace(**{m.name: m for m in Mode})
+_P = SimpleNamespace(**{p.name: p for p in _Phase})
 
 
 def s8(v: int) -> int:
@@ -296,36 +304,50 @@ class Hctl1100:
     # =========================================================================================
     def set_strobes(self, *, ALE: int, CS: int, RW: int, OE: int) -> None:
         """Pin levels now; the lines changed in one call change together."""
-        new = ALE, CS, RW, OE = (1 if ALE else 0), (1 if CS else 0), (1 if RW else 0), \
-            (1 if OE else 0)
-        if new == self.strobe_levels:
+        self.set_strobe_levels(((1 if ALE else 0), (1 if CS else 0), (1 if RW else 0),
+                                (1 if OE else 0)))
+
+    def set_strobe_levels(self, new: tuple[int, int, int, int]) -> None:
+        """`set_strobes` with the levels as an (ALE, CS, RW, OE) tuple of 0/1, as a board that
+        has decoded its port bits once hands them over."""
+        old = self.strobe_levels
+        if new == old:
             return
-        old_ale, old_cs, old_rw, old_oe = self.strobe_levels
-        if self._driving() and (ALE, CS, RW) != (old_ale, old_cs, old_rw):
+        ALE, CS, RW, OE = new
+        old_ale, old_cs, old_rw, old_oe = old
+        # The strict-only reports are tested for policy first: the listing's every mode-set
+        # glitch would otherwise build an event only to drop it.
+        strict = self.policy == "strict"
+        if strict and self._read_armed and old_oe == 0 and (ALE, CS, RW) != old[:3]:
             self._report("strobe-glitch-during-read", ALE=ALE, CS=CS, RW=RW, OE=OE)
         self.strobe_levels = new
         if ALE == 0:
             self._follow_bus()
-        elif old_ale == 0 and self._addr is None:
+        elif old_ale == 0 and self._addr is None and strict:
             self._report("ale-bus-floating")
-        if old_cs == 1 and CS == 0:
-            self._cs_falling(ALE, RW)
-        elif old_cs == 0 and CS == 1:
-            self._cs_rising(ALE, RW)
+        if CS != old_cs:
+            if CS == 0:
+                self._cs_falling(ALE, RW)
+            else:
+                self._cs_rising(ALE, RW)
         elif CS == 0 and old_rw != RW:
             self._report("rw-change-cs-low", RW=RW)
-        if old_oe == 1 and OE == 0 and CS == 0 and RW == 0:
-            self._report("oe-during-write")
-        if old_oe == 0 and OE == 1:
-            self._read_armed = False          # OE rising ends the read cycle
-        self._check_contention()
+        if OE != old_oe:
+            if OE == 0:
+                if CS == 0 and RW == 0 and strict:
+                    self._report("oe-during-write")
+            else:
+                self._read_armed = False          # OE rising ends the read cycle
+        if self._read_armed or self._contention:  # else there is no contention, nor was
+            self._check_contention()
 
     def set_ad(self, value: int | None) -> None:
         """What the host drives on AD0-7 (None: not driving)."""
         self._host_ad = None if value is None else int(value) & 0xFF
         if self.strobe_levels[0] == 0:            # ALE low: the latch is transparent
             self._follow_bus()
-        self._check_contention()
+        if self._read_armed or self._contention:  # else there is no contention, nor was
+            self._check_contention()
 
     @property
     def ad_out(self) -> int | None:
@@ -340,7 +362,7 @@ class Hctl1100:
         self._addr = None if self._host_ad is None else self._host_ad & 0x3F
 
     def _cs_falling(self, ALE: int, RW: int) -> None:
-        if ALE == 0:
+        if ALE == 0 and self.policy == "strict":
             self._report("cs-ale-low", RW=RW)
         if RW == 1:
             if self._addr is None:
@@ -378,10 +400,10 @@ class Hctl1100:
     def read(self, reg: int) -> int:
         """A host read of register `reg` (00H-3FH), with its side effects."""
         reg &= 0x3F
-        if reg == Reg.ACT_POS_LSB:
+        if reg == _R.ACT_POS_LSB:
             self._pos_latch = self._act_pos          # reading R14H freezes R12H-R14H
         value = self.peek(reg)
-        if reg == Reg.ACT_POS_MSB:
+        if reg == _R.ACT_POS_MSB:
             self._pos_latch = None                   # the MSB read ends the sequence
         elif reg not in DOCUMENTED:
             self._report("reserved-register", reg=reg, access="read")
@@ -452,14 +474,14 @@ class Hctl1100:
         self._report("read-only-write", reg=reg, value=value)
 
     def _write_profile_input(self, reg: int, value: int) -> None:
-        if self._flags & _F0 and self._mode == Mode.TRAPEZOID:
+        if self._flags & _F0 and self._mode == _M.TRAPEZOID:
             self._report("write-during-profile", reg=reg, value=value)
         self.regs[reg] = value
 
     def _write_command_position(self, reg: int, value: int) -> None:
         self._write_profile_input(reg, value)
         r = self.regs
-        self._cmd_pos = s24(r[Reg.CMD_POS_MSB] << 16 | r[Reg.CMD_POS_MID] << 8 | value)
+        self._cmd_pos = s24(r[_R.CMD_POS_MSB] << 16 | r[_R.CMD_POS_MID] << 8 | value)
         self._cmd_frac = 0
 
     def _write_sample_timer(self, reg: int, value: int) -> None:
@@ -471,18 +493,18 @@ class Hctl1100:
         self._set_actual(0)
 
     def _write_preset(self, reg: int, value: int) -> None:
-        if self._mode != Mode.INIT_IDLE:
+        if self._mode != _M.INIT_IDLE:
             self._report("preset-outside-idle", value=value)
             return
         r = self.regs
         r[reg] = value
-        self._set_actual(s24(r[Reg.PRESET_MSB] << 16 | r[Reg.PRESET_MID] << 8 | value))
+        self._set_actual(s24(r[_R.PRESET_MSB] << 16 | r[_R.PRESET_MID] << 8 | value))
 
     def _set_actual(self, value: int) -> None:
         self._act_pos = s24(value)
         self._prev_act = self._act_pos
         self._pos_latch = None
-        if self._mode == Mode.INIT_IDLE and self.IDLE_SYNCS_COMMAND:
+        if self._mode == _M.INIT_IDLE and self.IDLE_SYNCS_COMMAND:
             self._cmd_pos, self._cmd_frac = self._act_pos, 0
 
     def _write_accel_msb(self, reg: int, value: int) -> None:
@@ -502,10 +524,10 @@ class Hctl1100:
         self.regs[reg] = value
 
     def _write_motor_command(self, reg: int, value: int) -> None:
-        if self._mode != Mode.INIT_IDLE:
+        if self._mode != _M.INIT_IDLE:
             self._report("write-outside-idle", reg=reg, value=value)
         self.regs[reg] = value
-        if reg == Reg.PWM:
+        if reg == _R.PWM:
             self._update_pwm()
 
     def _write_status(self, reg: int, value: int) -> None:
@@ -537,27 +559,27 @@ class Hctl1100:
         self._update_pins()
 
     def _mode_flag_changed(self, flag: Flag, setting: bool) -> None:
-        if flag == Flag.F0 and setting and self._mode == Mode.POSITION:
+        if flag == Flag.F0 and setting and self._mode == _M.POSITION:
             self._start_profile()
-        elif flag == Flag.F0 and not setting and self._mode == Mode.TRAPEZOID:
+        elif flag == Flag.F0 and not setting and self._mode == _M.TRAPEZOID:
             self._report("profile-aborted", cmd=self._cmd_pos)
-            self._mode = Mode.POSITION
-        elif self._mode in CONTROL_MODES or self._mode == Mode.ALIGN:
+            self._mode = _M.POSITION
+        elif self._mode in CONTROL_MODES or self._mode == _M.ALIGN:
             self._report("mode-flag-while-running", flag=flag.name, set=setting,
                          mode=self._mode.name)
 
     # ---- R05H program counter ----------------------------------------------------------------
     def _write_program_counter(self, reg: int, value: int) -> None:
         self.regs[reg] = value
-        if value == Command.RESET:
+        if value == _C.RESET:
             self._soft_reset()
-        elif value == Command.INIT_IDLE:
+        elif value == _C.INIT_IDLE:
             self._enter_idle()
-        elif value in (Command.ALIGN, Command.CONTROL):
-            if self._mode != Mode.INIT_IDLE:
+        elif value in (_C.ALIGN, _C.CONTROL):
+            if self._mode != _M.INIT_IDLE:
                 self._report("pc-command-ignored", value=value, mode=self._mode.name)
-            elif value == Command.ALIGN:
-                self._set_mode(Mode.ALIGN)
+            elif value == _C.ALIGN:
+                self._set_mode(_M.ALIGN)
                 self._align_samples = 0
             else:
                 self._enter_control_mode()
@@ -571,16 +593,16 @@ class Hctl1100:
         self._enter_idle()
 
     def _enter_idle(self) -> None:
-        if self._mode == Mode.TRAPEZOID:
+        if self._mode == _M.TRAPEZOID:
             self._flags &= ~_F0                     # the profile ends with the mode
-        self._set_mode(Mode.INIT_IDLE)
+        self._set_mode(_M.INIT_IDLE)
         self._x_prev = self._mc_prev = 0           # filter history discarded (datasheet)
         self._prof_vel = 0
         if self.IDLE_SYNCS_COMMAND:
             self._cmd_pos, self._cmd_frac = self._act_pos, 0
         if self.IDLE_ZEROES_MOTOR:
-            self.regs[Reg.MOTOR_COMMAND] = 0x80
-            self.regs[Reg.PWM] = 0x00
+            self.regs[_R.MOTOR_COMMAND] = 0x80
+            self.regs[_R.PWM] = 0x00
             self._update_pwm()
 
     def _enter_control_mode(self) -> None:
@@ -588,15 +610,15 @@ class Hctl1100:
         if selected not in (0, Flag.F0, Flag.F3, Flag.F5):
             self._report("multiple-mode-flags", flags=int(selected))
             return
-        target = {0: Mode.POSITION, Flag.F0: Mode.POSITION, Flag.F3: Mode.PROPORTIONAL_VELOCITY,
-                  Flag.F5: Mode.INTEGRAL_VELOCITY}[selected]
+        target = {0: _M.POSITION, Flag.F0: _M.POSITION, Flag.F3: _M.PROPORTIONAL_VELOCITY,
+                  Flag.F5: _M.INTEGRAL_VELOCITY}[selected]
         self._set_mode(target)
         if selected == Flag.F0:
             self._start_profile()
 
     def _set_mode(self, mode: Mode) -> None:
         self._mode = mode
-        if mode == Mode.INIT_IDLE:
+        if mode == _M.INIT_IDLE:
             self._flags |= _F1
         else:
             self._flags &= ~_F1
@@ -612,13 +634,13 @@ class Hctl1100:
 
     def _schedule_sample(self) -> None:
         # T is re-read at every period boundary; clock ticks are summed so no rounding drifts.
-        self._timer_ticks += SAMPLE_CLOCKS_PER_T * (self.regs[Reg.SAMPLE_TIMER] + 1)
+        self._timer_ticks += SAMPLE_CLOCKS_PER_T * (self.regs[_R.SAMPLE_TIMER] + 1)
         t_ns = self._timer_origin_ns + self._timer_ticks * 1_000_000_000 // self.clock_hz
         self._sample_handle = self.sched.schedule_at(t_ns, self._on_sample)
 
     def sample_period_ns(self) -> int:
         """The period the next sample will use, from the current R0FH."""
-        return SAMPLE_CLOCKS_PER_T * (self.regs[Reg.SAMPLE_TIMER] + 1) * 1_000_000_000 \
+        return SAMPLE_CLOCKS_PER_T * (self.regs[_R.SAMPLE_TIMER] + 1) * 1_000_000_000 \
             // self.clock_hz
 
     def _on_sample(self) -> None:
@@ -630,11 +652,11 @@ class Hctl1100:
         self._schedule_sample()
 
     def _build_sample_table(self) -> dict:
-        return {Mode.INIT_IDLE: self._sample_idle, Mode.ALIGN: self._sample_align,
-                Mode.POSITION: self._sample_position,
-                Mode.PROPORTIONAL_VELOCITY: self._sample_proportional_velocity,
-                Mode.TRAPEZOID: self._sample_trapezoid,
-                Mode.INTEGRAL_VELOCITY: self._sample_integral_velocity}
+        return {_M.INIT_IDLE: self._sample_idle, _M.ALIGN: self._sample_align,
+                _M.POSITION: self._sample_position,
+                _M.PROPORTIONAL_VELOCITY: self._sample_proportional_velocity,
+                _M.TRAPEZOID: self._sample_trapezoid,
+                _M.INTEGRAL_VELOCITY: self._sample_integral_velocity}
 
     def _sample_idle(self) -> None:
         """Servo loop open: the motor command stays as the host wrote it."""
@@ -651,12 +673,12 @@ class Hctl1100:
         act_vel = s24(self._act_pos - self._prev_act)
         self._act_vel = act_vel & 0xFFFF
         r = self.regs
-        cmd_raw = s16(r[Reg.CMD_VEL_MSB] << 8 | r[Reg.CMD_VEL_LSB])     # 12.4
-        mc = r[Reg.FILTER_GAIN_K] * (cmd_raw - 16 * act_vel) // 64      # (K/4) * Y[n]
+        cmd_raw = s16(r[_R.CMD_VEL_MSB] << 8 | r[_R.CMD_VEL_LSB])     # 12.4
+        mc = r[_R.FILTER_GAIN_K] * (cmd_raw - 16 * act_vel) // 64      # (K/4) * Y[n]
         self._output(clamp(mc, -128, 127))
 
     def _sample_integral_velocity(self) -> None:
-        target = s8(self.regs[Reg.INT_CMD_VEL]) << 8
+        target = s8(self.regs[_R.INT_CMD_VEL]) << 8
         accel = self._accel()
         if self._prof_vel < target:
             self._prof_vel = min(self._prof_vel + accel, target)
@@ -668,17 +690,17 @@ class Hctl1100:
     def _sample_trapezoid(self) -> None:
         p = self._profile
         p.travelled += self._profile_step(p)
-        if p.phase == _Phase.DECEL and p.k == 0 and p.travelled >= p.distance:
+        if p.phase == _P.DECEL and p.k == 0 and p.travelled >= p.distance:
             self._cmd_pos, self._cmd_frac = p.final, 0     # the final point, exactly
             self._flags &= ~_F0
-            self._mode = Mode.POSITION
+            self._mode = _M.POSITION
         else:
             self._cmd_pos = s24(p.start + p.direction * (p.travelled >> 8))
         self._sample_position()
 
     def _accel(self) -> int:
         r = self.regs
-        return (r[Reg.ACCEL_MSB] & 0x7F) << 8 | r[Reg.ACCEL_LSB]
+        return (r[_R.ACCEL_MSB] & 0x7F) << 8 | r[_R.ACCEL_LSB]
 
     def _advance_command(self, velocity: int) -> None:
         total = (self._cmd_pos << 8) + self._cmd_frac + velocity
@@ -686,36 +708,36 @@ class Hctl1100:
 
     def _start_profile(self) -> None:
         r = self.regs
-        final = s24(r[Reg.FINAL_POS_MSB] << 16 | r[Reg.FINAL_POS_MID] << 8
-                    | r[Reg.FINAL_POS_LSB])
+        final = s24(r[_R.FINAL_POS_MSB] << 16 | r[_R.FINAL_POS_MID] << 8
+                    | r[_R.FINAL_POS_LSB])
         delta = s24(final - self._cmd_pos)
         self._profile = _Profile(start=self._cmd_pos, final=final,
                                  direction=1 if delta >= 0 else -1, distance=abs(delta) << 8,
-                                 accel=self._accel(), vmax=(r[Reg.MAX_VEL] & 0x7F) << 8)
+                                 accel=self._accel(), vmax=(r[_R.MAX_VEL] & 0x7F) << 8)
         if delta and not (self._profile.accel and self._profile.vmax):
             self._report("profile-zero-rate", accel=self._profile.accel,
-                         vmax=r[Reg.MAX_VEL])
+                         vmax=r[_R.MAX_VEL])
         self._flags |= _F0
-        self._mode = Mode.TRAPEZOID
+        self._mode = _M.TRAPEZOID
 
     @staticmethod
     def _profile_step(p: _Profile) -> int:
         """Distance (1/256 count) for this sample: ramp up by `accel`, cruise at `vmax`, then
         replay the ramp backwards, so the profile is symmetric and ends exactly at the final
         point. A triangle is a trapezoid whose cruise is at most two samples at the peak."""
-        if p.phase == _Phase.ACCEL:
+        if p.phase == _P.ACCEL:
             v = (p.k + 1) * p.accel
             if 0 < v <= p.vmax and 2 * (p.ramp + v) <= p.distance:
                 p.k += 1
                 p.ramp += v
                 return v
-            p.phase, p.cruise_left, p.cap = _Phase.CRUISE, p.distance - 2 * p.ramp, min(p.vmax, v)
-        if p.phase == _Phase.CRUISE:
+            p.phase, p.cruise_left, p.cap = _P.CRUISE, p.distance - 2 * p.ramp, min(p.vmax, v)
+        if p.phase == _P.CRUISE:
             if p.cruise_left > 0 and p.cap > 0:
                 step = min(p.cap, p.cruise_left)
                 p.cruise_left -= step
                 return step
-            p.phase = _Phase.DECEL
+            p.phase = _P.DECEL
         if p.k > 0:
             v = p.k * p.accel
             p.k -= 1
@@ -725,7 +747,7 @@ class Hctl1100:
     def _filter(self, x: int) -> int:
         """MC[n] = (K/4)(X[n] - (A/256)X[n-1]) - (B/256)MC[n-1], exact integers, 8-bit clamp."""
         r = self.regs
-        a, b, k = r[Reg.FILTER_ZERO_A], r[Reg.FILTER_POLE_B], r[Reg.FILTER_GAIN_K]
+        a, b, k = r[_R.FILTER_ZERO_A], r[_R.FILTER_POLE_B], r[_R.FILTER_GAIN_K]
         mc = (k * (256 * x - a * self._x_prev) - 4 * b * self._mc_prev) // 1024
         mc = clamp(mc, -128, 127)
         self._x_prev, self._mc_prev = x, mc
@@ -733,17 +755,17 @@ class Hctl1100:
 
     def _output(self, mc: int) -> None:
         if self._flags & _F2:
-            self.regs[Reg.MOTOR_COMMAND] = 0x80 + min(abs(mc), 127)
+            self.regs[_R.MOTOR_COMMAND] = 0x80 + min(abs(mc), 127)
         else:
-            self.regs[Reg.MOTOR_COMMAND] = (mc + 0x80) & 0xFF
-        self.regs[Reg.PWM] = mc & 0xFF
+            self.regs[_R.MOTOR_COMMAND] = (mc + 0x80) & 0xFF
+        self.regs[_R.PWM] = mc & 0xFF
         self._update_pwm()
 
     # =========================================================================================
     # output pins
     # =========================================================================================
     def _update_pwm(self) -> None:
-        command = s8(self.regs[Reg.PWM])
+        command = s8(self.regs[_R.PWM])
         duty = min(abs(command), PWM_PERIOD_CLOCKS)
         sign = self.SIGN_NEGATIVE_LEVEL if command < 0 else 1 - self.SIGN_NEGATIVE_LEVEL
         now = self.sched.now
@@ -779,7 +801,8 @@ class Hctl1100:
     def set_encoder(self, count: int) -> None:
         """Absolute quadrature count of the wheel's encoder; the chip counts the change."""
         count = int(count)
-        self._act_pos = s24(self._act_pos + count - self._enc_last)
+        pos = (self._act_pos + count - self._enc_last) & MASK24      # s24, written out: 2 per ms
+        self._act_pos = pos - 0x1000000 if pos & 0x800000 else pos
         self._enc_last = count
 
     def reset(self) -> None:
@@ -794,9 +817,9 @@ class Hctl1100:
         self.regs = bytearray(64)
         for reg, value in self.reset_values.items():
             self.regs[reg] = value
-        self.regs[Reg.MOTOR_COMMAND] = 0x80
+        self.regs[_R.MOTOR_COMMAND] = 0x80
         self._flags = _F1                     # plain int, see _F0
-        self._mode = Mode.INIT_IDLE
+        self._mode = _M.INIT_IDLE
         self._status_low = 0
         self._cmd_pos = self._cmd_frac = 0
         self._act_pos = self._prev_act = 0

@@ -5,9 +5,11 @@ control word (§8.2), port C bit set/reset (§8.3), mode 0 basic I/O (§8.4), RE
 "every mode-set clears all output latches" rule (§8.5).
 
 Pins modelled: PA0-7, PB0-7, PC0-7 as levels. Input bits are read live from the board through
-`read_pins(port)`; output changes are announced through `on_output(port, value, output_mask)`.
-The data bus side is `read(offset)` / `write(offset, value)`; offset is masked to A1-A0, so a
-board that decodes fewer lines sees mirrors.
+`read_pins(port)`; output changes are announced through `on_output(port, value, output_mask)`,
+or per port through `connect(port, callback(value, output_mask))`, which a board uses to wire
+each port straight to its nets. The data bus side is `read(offset)` / `write(offset, value)`;
+offset is masked to A1-A0, so a board that decodes fewer lines sees mirrors; `writer(offset)`
+is one offset's write as a callable, for a board that has decoded the address itself.
 
 Supported: all 16 mode-0 direction combinations, port C halves, bit set/reset (also on an input
 nibble's latch, as MAME does: it becomes visible only if the nibble is an output), output latch
@@ -78,17 +80,44 @@ class Ppi8255:
         self.name = name
         self.events = events
         self.read_pins = read_pins or (lambda port: FLOATING_BUS)
-        self.on_output = on_output
         self.control_read = control_read
-        self._out_mask = {}                 # per port, derived from `control` by its setter
-        self.control = RESET_MODE_WORD      # last mode-set word (directions)
+        # `_out_mask`, `latch` and `_outputs` are updated in place, never replaced: the port
+        # writers below hold them.
+        self._out_mask = {"A": 0, "B": 0, "C": 0}   # per port, derived from `control`
         self.latch = {"A": 0, "B": 0, "C": 0}
+        self._outputs = {"A": None, "B": None, "C": None}   # per port: callback(value, mask)
+        self.on_output = on_output
+        self.control = RESET_MODE_WORD      # last mode-set word (directions)
         # Keyed by plain int (A1 A0), looked up with `offset & 3` as is.
-        self._write_table = {int(Reg.PORT_A): partial(self._write_port, "A"),
-                             int(Reg.PORT_B): partial(self._write_port, "B"),
-                             int(Reg.PORT_C): partial(self._write_port, "C"),
+        self._write_table = {int(Reg.PORT_A): self._port_writer("A"),
+                             int(Reg.PORT_B): self._port_writer("B"),
+                             int(Reg.PORT_C): self._port_writer("C"),
                              int(Reg.CONTROL): self._write_control}
         self._reset_state()
+
+    # ---- output signals -----------------------------------------------------------------------
+    @property
+    def on_output(self):
+        """callback(port, value, output_mask) for every port output change, or None."""
+        return self._on_output
+
+    @on_output.setter
+    def on_output(self, callback) -> None:
+        self._on_output = callback
+        for port in PORTS:
+            self._outputs[port] = None if callback is None else partial(callback, port)
+
+    def connect(self, port: str, callback) -> None:
+        """Port `port`'s output signal alone: callback(value, output_mask), replacing what
+        `on_output` gave that port (a board wires each port to its own nets this way)."""
+        if port not in self._outputs:
+            raise ValueError(f"{self.name}: no port {port!r}")
+        self._outputs[port] = callback
+
+    def writer(self, offset: int):
+        """The write of A1-A0 `offset` as a callable(value), value already 00H-FFH: a board
+        that has decoded the address calls it directly."""
+        return self._write_table[offset & 3]
 
     # ---- directions -------------------------------------------------------------------------
     @property
@@ -101,10 +130,10 @@ class Ppi8255:
         # Directions change only with a mode-set word, so the masks are worked out here once
         # instead of on every port access.
         self._control = word
-        self._out_mask = {"A": 0 if word & _A_INPUT else 0xFF,
-                          "B": 0 if word & _B_INPUT else 0xFF,
-                          "C": ((0 if word & _CU_INPUT else C_UPPER)
-                                | (0 if word & _CL_INPUT else C_LOWER))}
+        masks = self._out_mask
+        masks["A"] = 0 if word & _A_INPUT else 0xFF
+        masks["B"] = 0 if word & _B_INPUT else 0xFF
+        masks["C"] = (0 if word & _CU_INPUT else C_UPPER) | (0 if word & _CL_INPUT else C_LOWER)
 
     def output_mask(self, port: str) -> int:
         """Bits of `port` that are outputs (port C per half)."""
@@ -148,11 +177,18 @@ class Ppi8255:
                 "output_mask": {p: self.output_mask(p) for p in PORTS}}
 
     # ---- writes -----------------------------------------------------------------------------
-    def _write_port(self, port: str, value: int) -> None:
-        # The latch loads even when the port is an input; only output bits reach the pins.
-        self.latch[port] = value
-        if self._out_mask[port]:
-            self._emit(port)
+    def _port_writer(self, port: str):
+        latch, out_mask, outputs = self.latch, self._out_mask, self._outputs
+
+        def write_port(value: int) -> None:
+            # The latch loads even when the port is an input; only output bits reach the pins.
+            latch[port] = value
+            mask = out_mask[port]
+            if mask:
+                out = outputs[port]
+                if out is not None:
+                    out(value & mask, mask)
+        return write_port
 
     def _write_control(self, value: int) -> None:
         if value & _MODE_SET:
@@ -165,7 +201,7 @@ class Ppi8255:
             self._report("unsupported-mode", value=value)
         self.control = value
         # Intel 8255A: every mode-set word clears all output latches, even with equal directions.
-        self.latch = {"A": 0, "B": 0, "C": 0}
+        self.latch.update(A=0, B=0, C=0)
         for port in PORTS:
             self._emit(port)
 
@@ -179,12 +215,13 @@ class Ppi8255:
     # ---- helpers ----------------------------------------------------------------------------
     def _reset_state(self) -> None:
         self.control = RESET_MODE_WORD
-        self.latch = {"A": 0, "B": 0, "C": 0}
+        self.latch.update(A=0, B=0, C=0)
 
     def _emit(self, port: str) -> None:
-        if self.on_output is not None:
+        out = self._outputs[port]
+        if out is not None:
             mask = self._out_mask[port]
-            self.on_output(port, self.latch[port] & mask, mask)
+            out(self.latch[port] & mask, mask)
 
     def _report(self, what: str, **detail) -> None:
         if self.events is not None:

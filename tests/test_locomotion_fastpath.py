@@ -1,0 +1,140 @@
+"""The locomotion board's fast path against its reference path, on recorded and generated streams.
+
+`LocomotionBoard(fast_path=True)` (the default) wires each PPI port straight to its nets with the
+port levels decoded once; `fast_path=False` sends every port change through `_output`, the
+reference that also serves the pin log and stuck nets. Driven by the same stream, the two must
+give the same reads, the same PWM/SIGN after every quantum, the same events (bus-contention once
+per Read_Register among them), stats, and chip and PPI state.
+"""
+import random
+
+import pytest
+
+import locomotion_stream as S
+from emulators.boards.locomotion import LocomotionBoard
+
+SECOND = 1_000_000_000
+
+
+def both(log, faults=(), **kw):
+    fast, ref = S.Rig(faults, fast_path=True, **kw), S.Rig(faults, fast_path=False, **kw)
+    return S.replay(log, fast), S.replay(log, ref)
+
+
+@pytest.fixture(scope="module")
+def map_stream():
+    return S.record("map", "thesis-fig81", seed=1, until_s=6)     # the wheels turn from 5.0 s
+
+
+@pytest.fixture(scope="module")
+def fuzzy_stream():
+    return S.record("fuzzy", "obstacles", seed=1, until_s=4)
+
+
+@pytest.mark.parametrize("policy", ["tolerant", "strict"])
+def test_recorded_map_stream_gives_the_same_outputs(map_stream, policy):
+    fast, ref = both(map_stream, policy=policy)
+    assert sum(rec[0] == "w" for rec in map_stream) > 16000
+    assert fast["dones"] == ref["dones"] and any(d["left"][0] for d in fast["dones"])
+    assert fast == ref
+
+
+def test_recorded_reads_give_the_same_values_and_contention_events(fuzzy_stream):
+    fast, ref = both(fuzzy_stream)
+    contentions = [e for e in fast["events"] if e["what"] == "bus-contention"]
+    assert len(fast["reads"]) > 100 and len(contentions) == len(fast["reads"])
+    assert fast == ref
+
+
+def test_stuck_nets_take_the_reference_path_and_back(map_stream):
+    faults = [(2_500_000_000, 3_000_000_000, "ppi1", "A", 1, 1),    # left ALE cut
+              (3_000_000_000, 3_500_000_000, "ppi1", "C", 2, 0),    # left AD2 shorted low
+              (3_200_000_000, 3_400_000_000, "ppi1", "A", 6, 0)]    # right CS shorted low
+    fast, ref = both(map_stream, faults)
+    whats = {e["what"] for e in fast["events"]}
+    assert "rw-change-cs-low" in whats and fast["line_faults"]
+    assert fast == ref
+
+
+def test_the_fast_path_is_what_runs(map_stream, monkeypatch):
+    calls = []
+    reference = LocomotionBoard._output
+    monkeypatch.setattr(LocomotionBoard, "_output",
+                        lambda self, *a: (calls.append(a), reference(self, *a))[1])
+    S.replay(map_stream, S.Rig())
+    assert calls == []
+    S.replay(map_stream[:2000], S.Rig(fast_path=False))
+    assert calls
+
+
+def generated_stream(seed: int, quanta: int = 400) -> list[tuple]:
+    """The listing's bus routines with random registers and values, mixed with random port and
+    control writes (input directions, bit set/reset, mirrors, undecoded addresses) and reads,
+    over quanta of random wheel counts."""
+    rng = random.Random(seed)
+    log, t, counts = [], 0, [0, 0]
+    for q in range(quanta):
+        t0 = q * 5_000_000
+        payload = b""
+        for _ in range(6):
+            counts = [c + rng.randint(-40, 40) for c in counts]
+            payload += S.COUNTS.pack(*counts)
+        log.append(("b", t0, payload))
+        t = t0 + rng.randint(0, 200_000)
+        for _ in range(rng.randint(0, 6)):
+            for cycle in rng.choice([listing_write, listing_read, noise])(rng):
+                t += rng.randint(1_000, 60_000)
+                if t >= t0 + 5_000_000:
+                    break
+                log.append(cycle[:-1] + (t,) if cycle[0] == "r" else cycle[:3] + (t,))
+        log += [("e", t0 + 5_000_000), ("d",)]
+    return log
+
+
+def listing_write(rng):
+    reg = rng.choice([0x00, 0x05, 0x07, 0x08, 0x09, 0x0C, 0x0D, 0x0E, 0x0F, 0x13, 0x17, 0x20,
+                      0x22, 0x23, 0x24, 0x26, 0x27, 0x28, 0x29, 0x3C, rng.randrange(64)])
+    value = rng.choice([0x00, 0x01, 0x02, 0x03, 0x08, 0x0B, 0x0D, 0xFF, rng.randrange(256)])
+    left = rng.random() < 0.5
+    ad, ale, cs, up = (0x302, 0xFD, 0xFA, 0xFE) if left else (0x301, 0xDF, 0xAF, 0xEF)
+    return [("w", 0x303, 0x80, 0), ("w", ad, reg, 0), ("w", 0x300, ale, 0), ("w", 0x300, cs, 0),
+            ("w", ad, value, 0), ("w", 0x300, up, 0), ("w", 0x300, 0xFF, 0)]
+
+
+def listing_read(rng):
+    reg = rng.choice([0x00, 0x07, 0x0C, 0x12, 0x13, 0x14, 0x34, 0x35, rng.randrange(64)])
+    left = rng.random() < 0.5
+    ad, ale, cs, oe, mode = (0x302, 0xFD, 0xFB, 0xF7, 0x89) if left else (0x301, 0xDF, 0xBF, 0x7F,
+                                                                          0x82)
+    return [("w", 0x303, 0x80, 0), ("w", ad, reg, 0), ("w", 0x300, ale, 0), ("w", 0x300, cs, 0),
+            ("w", 0x300, 0xFF, 0), ("w", 0x300, oe, 0), ("w", 0x303, mode, 0), ("r", ad, 0),
+            ("w", 0x300, 0xFF, 0)]
+
+
+def noise(rng):
+    out = []
+    for _ in range(rng.randint(1, 4)):
+        address = rng.choice([0x300, 0x301, 0x302, 0x303, 0x304, 0x307, 0x308, 0x30A, 0x30B,
+                              0x30E, 0x2FF, 0x318])
+        if rng.random() < 0.3:
+            out.append(("r", address, 0))
+        elif address & 3 == 3:
+            out.append(("w", address, rng.choice([0x80, 0x89, 0x82, 0x9B, 0x90, 0x81, 0x88,
+                                                  rng.randrange(256)]), 0))
+        else:
+            out.append(("w", address, rng.randrange(256), 0))
+    return out
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+@pytest.mark.parametrize("policy", ["tolerant", "strict"])
+def test_generated_streams_give_the_same_outputs(seed, policy):
+    log = generated_stream(seed)
+    rng = random.Random(seed)
+    faults = [(s, s + rng.randint(1, 300) * 1_000_000, rng.choice(["ppi1", "ppi2"]),
+               rng.choice("ABC"), rng.randrange(8), rng.randint(0, 1))
+              for s in sorted(rng.randrange(2 * SECOND) for _ in range(4))]
+    fast, ref = both(log, faults, policy=policy)
+    whats = {e["what"] for e in fast["events"]}
+    assert {"bus-contention", "strobe-floating", "address-not-decoded"} <= whats
+    assert fast == ref

@@ -33,6 +33,7 @@ from wire.sched import S
 
 MAX_STEP_NS = 60 * S
 HORIZON_NS = int(UNTIL_MAX_S) * S      # the longest run the launcher accepts (UNTIL, 11.6 days)
+_W, _LAST = bytes((WRITE,)), bytes((WRITE, READ, END))
 NOTICE = b"!"                       # first byte of an error notice (never a 1-byte read answer)
 
 
@@ -62,16 +63,15 @@ def parse_packet(pkt: bytes, now_ns: int, max_step_ns: int = MAX_STEP_NS,
     size = _records_size(pkt) if end_payload else n
     if size % CYCLE.size:
         raise BusError("packet-length", f"{size} bytes is not a whole number of {CYCLE.size}-byte records")
-    records = list(CYCLE.iter_unpack(pkt[:size] if size < n else pkt))
+    body = pkt[:size] if size < n else pkt
+    records = list(CYCLE.iter_unpack(body))
     last = len(records) - 1
-    prev, reach = now_ns, min(now_ns + max_step_ns, HORIZON_NS)
-    for i, (kind, _value, _address, t) in enumerate(records):
-        if kind != WRITE and (kind != READ and kind != END or i != last):
-            _record_error(records, i)
-        if t < prev or t > reach:
-            _time_error(i, t, prev, now_ns, max_step_ns)
-        prev = t
-    return records, pkt[size:] if records[-1][0] == END else None
+    kinds, times = body[::CYCLE.size], [r[3] for r in records]
+    if kinds.count(_W, 0, last) != last or kinds[last] not in _LAST:       # checked in C first
+        _kind_error(records)
+    if times[0] < now_ns or times[last] > min(now_ns + max_step_ns, HORIZON_NS) or times != sorted(times):
+        _time_error(times, now_ns, max_step_ns)
+    return records, pkt[size:] if kinds[last] == END else None
 
 
 def _records_size(pkt: bytes) -> int:
@@ -84,23 +84,29 @@ def _records_size(pkt: bytes) -> int:
     return len(pkt)
 
 
-def _record_error(records, i: int) -> None:
-    kind = records[i][0]
-    if kind not in (WRITE, READ, END):
-        raise BusError("unknown-kind", f"record {i}: kind 0x{kind:02X} is none of W, R, E")
-    raise BusError("after-end", f"record {i}: {chr(kind)} is followed by {len(records) - 1 - i} more "
-                                f"record(s) in its packet")
+def _kind_error(records) -> None:
+    last = len(records) - 1
+    for i, (kind, _, _, _) in enumerate(records):
+        if kind not in (WRITE, READ, END):
+            raise BusError("unknown-kind", f"record {i}: kind 0x{kind:02X} is none of W, R, E")
+        if kind != WRITE and i != last:
+            raise BusError("after-end", f"record {i}: {chr(kind)} is followed by {last - i} more "
+                                        f"record(s) in its packet")
 
 
-def _time_error(i: int, t: int, prev: int, now_ns: int, max_step_ns: int) -> None:
-    if t < 0:
-        raise BusError("time-negative", f"record {i}: t = {t} ns")
-    if t < prev:
-        raise BusError("time-backwards", f"record {i}: t = {t} ns is before {prev} ns")
-    if t > HORIZON_NS:
-        raise BusError("time-horizon", f"record {i}: t = {t} ns is beyond the {HORIZON_NS // S} s horizon")
-    raise BusError("time-step", f"record {i}: t = {t} ns is more than {max_step_ns // S} s past "
-                                f"the board's {now_ns} ns")
+def _time_error(times: list[int], now_ns: int, max_step_ns: int) -> None:
+    prev = now_ns
+    for i, t in enumerate(times):
+        if t < 0:
+            raise BusError("time-negative", f"record {i}: t = {t} ns")
+        if t < prev:
+            raise BusError("time-backwards", f"record {i}: t = {t} ns is before {prev} ns")
+        if t > HORIZON_NS:
+            raise BusError("time-horizon", f"record {i}: t = {t} ns is beyond the {HORIZON_NS // S} s horizon")
+        if t > now_ns + max_step_ns:
+            raise BusError("time-step", f"record {i}: t = {t} ns is more than {max_step_ns // S} s past "
+                                        f"the board's {now_ns} ns")
+        prev = t
 
 
 def recv_packet(sock: socket.socket) -> bytes:

@@ -49,8 +49,10 @@ def test_the_locomotion_board_answers_and_removes_its_socket_on_sigterm(tmp_path
     ch.send(m.CYCLE.pack(m.CYCLE_WRITE, 0x80, 0x303, 1000) + m.CYCLE.pack(m.CYCLE_WRITE, 0x5A, 0x301, 2000))
     ch.send(m.CYCLE.pack(m.CYCLE_READ, 0, 0x301, 3000))
     assert ch.recv() == b"\x5a"
-    p.send_signal(signal.SIGTERM)
-    assert p.wait(timeout=10) == 0 and not path.exists()
+    code, err = stop(p)
+    assert code == 0 and not path.exists()
+    assert err.strip().splitlines() == ["serve: client 1: cut off: the server was stopped after 2 packets, "
+                                        "3 cycles, t = 3000 ns; 0 events"]
     ch.close()
 
 
@@ -202,7 +204,7 @@ def test_300000_writes_to_an_undecoded_address_are_counted_not_kept(tmp_path):
     """Each is a protocol event: the first --max-events go to the file, the rest are counted, and
     the server's memory does not grow with them (it once kept all: +100 MB)."""
     path, events = tmp_path / "bus.sock", tmp_path / "events.jsonl"
-    p = serve("locomotion", "--bus", str(path), "--events", str(events), "--max-events", "20")
+    p = serve("locomotion", "--bus", str(path), "--events", str(events), "--max-events", "20", "--once")
     p.stdout.readline()
     s = connect(path)
     per = MAX_PACKET // 12
@@ -217,7 +219,8 @@ def test_300000_writes_to_an_undecoded_address_are_counted_not_kept(tmp_path):
     assert s.recv(16) == b"\xff"                  # nobody decodes 0x318: the bus floats
     rss1 = rss_kb(p.pid)
     s.close()
-    code, err = stop(p)
+    _, err = p.communicate(timeout=60)
+    code = p.returncode
     lines = events.read_text().splitlines()
     assert code == 0 and len(lines) == 20 and '"address-not-decoded"' in lines[0]
     assert '300001 events, 299981 past --max-events=20 only counted: {"address-not-decoded": 299981}' in err

@@ -203,11 +203,14 @@ class BusServer:
             _send_quietly(conn, b"!" + why.encode())
         except (ConnectionResetError, BrokenPipeError):
             pass
+        except _Stop:
+            why = "cut off: the server was stopped"
+            raise
         finally:
             conn.close()
             self.log.write(host.events.drain())
-        say(f"client {n}: {why} after {end.packets} packets, {end.cycles} cycles, t = {end.t} ns; "
-            f"{self.log.summary()}")
+            say(f"client {n}: {why} after {end.packets} packets, {end.cycles} cycles, t = {end.t} ns; "
+                f"{self.log.summary()}")
 
     def refuse(self, serving: int) -> None:
         conn, _ = self.listener.sock.accept()

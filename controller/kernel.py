@@ -94,7 +94,8 @@ class Kernel:
         self._limit = int(t_ns)
         self._host = greenlet.getcurrent()
         while True:
-            self._process_ticks()
+            if self.now_ns >= self._next_tick_ns:
+                self._process_ticks()
             if self.now_ns >= self._limit:
                 return
             tcb = self._highest_ready()
@@ -162,11 +163,7 @@ class Kernel:
         for port, value in cycles:
             end += cycle_ns if port is not None else int(value)
         if end >= self._next_tick_ns or end >= self._limit:
-            for port, value in cycles:      # a tick or the limit inside: call by call
-                if port is None:
-                    self.burn(value)
-                else:
-                    self.outportb(port, value)
+            self._call_by_call(cycles)      # a tick or the limit inside: outportb / burn decide
             return
         # Nothing can preempt before `end`: the same cycles at the same times, in one loop.
         out, t, n = self.io.outportb, self.now_ns, 0
@@ -189,6 +186,13 @@ class Kernel:
             self._time_passed(cur)
 
     # ------------------------------------------------------------------ internals
+    def _call_by_call(self, cycles) -> None:
+        for port, value in cycles:
+            if port is None:
+                self.burn(value)
+            else:
+                self.outportb(port, value)
+
     def _time_passed(self, cur: TaskControlBlock) -> None:
         """The running task's time reached a tick or the limit: ticks, then preempt or return."""
         preempt = False

@@ -173,6 +173,25 @@ def test_a_second_client_is_refused_at_once_and_the_first_goes_on(tmp_path):
     assert code == 0 and "refused a second client while serving client 1" in err
 
 
+def test_a_flood_of_clients_is_refused_in_bounded_lines_while_the_first_is_served(tmp_path):
+    path = tmp_path / "bus.sock"
+    p = serve("locomotion", "--bus", str(path), "--once")
+    p.stdout.readline()
+    first = connect(path)
+    first.send(rec(W, 1, 0x303, 0x80))
+    for _ in range(300):
+        s = connect(path)
+        assert s.recv(256).startswith(b"!busy: ")
+        s.close()
+    first.send(rec(W, 2, 0x302, 0x12) + rec(R, 3, 0x302))
+    assert first.recv(16) == b"\x12"
+    first.close()
+    _, err = p.communicate(timeout=30)
+    lines = err.strip().splitlines()
+    assert p.returncode == 0 and len(lines) == 11, lines
+    assert lines[-1].endswith(", 300 clients refused so far") and "only counted" in lines[-2]
+
+
 def test_with_once_the_server_ends_after_its_client_even_a_bad_one(tmp_path):
     path = tmp_path / "bus.sock"
     p = serve("locomotion", "--bus", str(path), "--once")

@@ -18,7 +18,8 @@ run the board to t_ns. Virtual time is the client's: each record carries it and 
 
 Clients: one at a time, each given a board just powered on (its time starts at 0); a client
 that connects while another is served gets the packet b"!busy: ..." and is closed at once
-(within REFUSE_AFTER_S = 0.5 s while the first is sending: its hang-up may be queued behind).
+(within REFUSALS_SHOWN = 10                 # lines for refused clients; the rest are counted
+REFUSE_AFTER_S = 0.5 s while the first is sending: its hang-up may be queued behind).
 After a client hangs up the server waits for the next (with --once it exits instead).
 Errors: a packet that breaks a rule of `wire.endpoint` (empty, over 64 KiB, not whole records,
 unknown kind, records after R/E, time negative, going back, more than 60 s ahead in one packet,
@@ -56,6 +57,7 @@ from wire.sched import MS, S
 
 QUANTUM_NS = 5 * MS
 MAX_EVENTS = 1000
+REFUSALS_SHOWN = 10                 # lines for refused clients; the rest are counted
 REFUSE_AFTER_S = 0.5                # a second client waits at most this while the first sends on
 SUN_PATH_MAX = 107                  # bytes of an AF_UNIX path (sockaddr_un.sun_path, less the NUL)
 
@@ -164,7 +166,7 @@ class BusServer:
     def __init__(self, make_host, path: str, log: EventLog):
         self.make_host, self.path, self.log = make_host, path, log
         self.listener = Listener(path)
-        self.clients = 0
+        self.clients = self.refused = 0
 
     def serve(self, once: bool) -> None:
         print(f"bus {self.path}", flush=True)
@@ -209,14 +211,18 @@ class BusServer:
         finally:
             conn.close()
             self.log.write(host.events.drain())
+            refused = f", {self.refused} clients refused so far" if self.refused else ""
             say(f"client {n}: {why} after {end.packets} packets, {end.cycles} cycles, t = {end.t} ns; "
-                f"{self.log.summary()}")
+                f"{self.log.summary()}{refused}")
 
     def refuse(self, serving: int) -> None:
         conn, _ = self.listener.sock.accept()
         _send_quietly(conn, b"!busy: this endpoint serves one client at a time")
         conn.close()
-        say(f"refused a second client while serving client {serving}")
+        self.refused += 1
+        if self.refused <= REFUSALS_SHOWN:
+            more = "; further refusals only counted" if self.refused == REFUSALS_SHOWN else ""
+            say(f"refused a second client while serving client {serving}{more}")
 
     def close(self) -> None:
         self.listener.close()

@@ -322,13 +322,17 @@ class Hctl1100:
             self._report("strobe-glitch-during-read", ALE=ALE, CS=CS, RW=RW, OE=OE)
         self.strobe_levels = new
         if ALE == 0:
-            self._follow_bus()
+            host_ad = self._host_ad                  # _follow_bus, written out
+            self._addr = None if host_ad is None else host_ad & 0x3F
         elif old_ale == 0 and self._addr is None and strict:
             self._report("ale-bus-floating")
         if CS != old_cs:
+            # CS falling starts a read (R/W high), CS rising latches a write (R/W low); the
+            # other edges only have strict reports.
             if CS == 0:
-                self._cs_falling(ALE, RW)
-            else:
+                if RW or strict:
+                    self._cs_falling(ALE, RW)
+            elif RW == 0:
                 self._cs_rising(ALE, RW)
         elif CS == 0 and old_rw != RW:
             self._report("rw-change-cs-low", RW=RW)
@@ -343,9 +347,9 @@ class Hctl1100:
 
     def set_ad(self, value: int | None) -> None:
         """What the host drives on AD0-7 (None: not driving)."""
-        self._host_ad = None if value is None else int(value) & 0xFF
+        host_ad = self._host_ad = None if value is None else int(value) & 0xFF
         if self.strobe_levels[0] == 0:            # ALE low: the latch is transparent
-            self._follow_bus()
+            self._addr = None if host_ad is None else host_ad & 0x3F      # _follow_bus
         if self._read_armed or self._contention:  # else there is no contention, nor was
             self._check_contention()
 

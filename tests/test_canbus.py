@@ -169,7 +169,7 @@ def test_can_logger_ends_cleanly_when_a_flooded_run_ends(tmp_path):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait()
-    assert run.returncode == 0, run_err
+    assert run.returncode == 0 and "Traceback" not in run_err, run_err
     assert len(socks) == 1500
     summary = json.loads((out / "summary.json").read_text())
     assert summary["outcome"] in ("success", "until")

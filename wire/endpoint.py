@@ -120,7 +120,8 @@ def recv_packet(sock: socket.socket) -> bytes:
 
 class BusEndpoint:
     """One client's bus cycles applied to a board host (cycle_write / cycle_read / end_quantum),
-    each packet checked whole first. Time starts at 0 for each client."""
+    each packet checked whole first. Time starts at 0 for each client. A board that is sent no
+    E (the light board in a run) needs max_step_ns=HORIZON_NS: its cycles may be minutes apart."""
 
     def __init__(self, host, ack_writes: bool = False, max_step_ns: int = MAX_STEP_NS,
                  end_payload: bool = False):

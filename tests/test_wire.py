@@ -84,7 +84,7 @@ class FakeBoard:
         self.log.append(("r", a, t))
         return a & 0xFF
 
-    def end_quantum(self, t):
+    def end_quantum(self, t, status=None):
         self.log.append(("end", t))
 
 

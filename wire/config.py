@@ -62,6 +62,7 @@ class RunConfig:
     trace: bool = True                    # bus.asc, serial.log (bench turns it off)
     vcd: bool = False                     # wires.vcd (VCD=1; with tracing on)
     bus_format: str = "asc"
+    watchdog_s: float = 30.0              # the launcher ends a run no process advances in (wall s)
     extra: dict = field(default_factory=dict)
 
     @property
@@ -197,6 +198,8 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         cfg.until_s = finite_number("UNTIL", v["UNTIL"], UNTIL_MIN_S, UNTIL_MAX_S, "(positive virtual seconds)")
     if v.get("SPEED"):
         cfg.speed = speed_factor("SPEED", v["SPEED"])
+    if v.get("WATCHDOG"):
+        cfg.watchdog_s = finite_number("WATCHDOG", v["WATCHDOG"], 1.0, 86400.0, "(wall seconds)")
     if v.get("START"):
         cfg.start = parse_floats("START", v["START"], 3, "x,y,heading_deg (metres, degrees)", POSE)
     if v.get("SENSOR7"):

@@ -43,8 +43,6 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from wire.config import ConfigError
 from wire.sched import S
 
@@ -214,6 +212,8 @@ class FaultSet:
     live: dict[str, list[_Live]] = field(default_factory=dict)
 
     def __post_init__(self):
+        if self.faults:
+            import numpy as np             # only a run with faults pays numpy's import
         for f in self.faults:
             rng = np.random.default_rng([self.seed, zlib.crc32(f.id.encode())])
             self.live.setdefault(f.wire, []).append(_Live(f, rng))

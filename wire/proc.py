@@ -16,6 +16,7 @@ from pathlib import Path
 from wire import messages as m
 from wire.channel import Channel, ChannelClosed
 from wire.config import RunConfig
+from wire.progress import NoProgress, Progress
 
 EXIT_PEER_LOST = 3
 BOARDS = ("sonar-board", "locomotion-board", "light-board", "controller")
@@ -73,11 +74,12 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         from world.room import load_room
         return load_room(cfgd["room_path"])
 
+    progress = Progress(Path(cfgd["progress"]), name) if cfgd.get("progress") else NoProgress()
     if name == "world":
         from wire.hosts.world import WorldHost, run_world
         host = WorldHost(cfg, room())
         chans = {n: ch(n, n) for n in BOARDS}
-        return host, lambda: run_world(host, chans, cfg), None
+        return host, lambda: run_world(host, chans, cfg, progress), None
     if name == "sonar-board":
         from wire.hosts.sonar import SonarHost, SonarLine, run_sonar
         tick, frames = ch("tick", "world"), ch("frames", "controller")
@@ -87,18 +89,19 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
             tick.send(m.PING + bytes(indices))
             return json.loads(tick.recv()[1:])
         host = SonarHost(cfg, ping=ping, line_out=sonar_line.write)
-        return host, lambda: run_sonar(host, tick, frames), None
+        return host, lambda: run_sonar(host, tick, frames, progress), None
     if name == "locomotion-board":
         from wire.hosts.locomotion import LocomotionHost, run_locomotion
         host = LocomotionHost(cfg)
         tick, bus = ch("tick", "world"), ch("bus", "controller")
-        return host, lambda: run_locomotion(host, tick, bus), None
+        return host, lambda: run_locomotion(host, tick, bus, progress), None
     if name == "light-board":
         from wire.hosts.light import LightHost, run_light, world_ldr
         world, bus = ch("tick", "world"), ch("bus", "controller")
         host = LightHost(cfg, ldr_source=None)
         host.ldr_source = world_ldr(host, world)
-        return host, lambda: run_light(host, world, bus), None
+        host.progress = progress
+        return host, lambda: run_light(host, world, bus, progress), None
     from wire.busmaster import RemoteBoard
     from wire.hosts.controller import ControllerHost, open_line_client, read_exactly, run_controller
     line_fd = open_line_client(line)
@@ -112,7 +115,7 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         monitor = MonitorServer(str(out / "bus.sock"))
         host.bus_trace.listeners.append(monitor.publish)
     world, frames = ch("tick", "world"), ch("frames", "sonar")
-    return host, lambda: run_controller(host, world, frames, cfg), monitor
+    return host, lambda: run_controller(host, world, frames, cfg, progress), monitor
 
 
 def finish(host, out: Path, parts: Path, name: str) -> None:

@@ -9,17 +9,22 @@ from __future__ import annotations
 
 import datetime
 import difflib
+import importlib
 import json
 import os
+import select
 import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 import tty
 from pathlib import Path
 
+from wire import progress
 from wire.channel import Channel
+from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
 from wire.proc import EXIT_PEER_LOST
 from wire.rundir import RunDirError, overwrite_switch
@@ -30,8 +35,11 @@ from wire.summary import (build_summary, decide_outcome, merge_events, plot_run,
                           write_events, write_summary)
 
 NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"]
+# numpy's OpenBLAS would start a thread per core in every process for nothing (no BLAS is used)
+PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at to show itself
+CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
-             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE"]
+             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG"]
 
 
 class BadInput(Exception):
@@ -84,12 +92,16 @@ class Launcher:
         self.interrupted = None
         self.peak_rss_kb: dict[str, int] = {}
         self.cpu_s: dict[str, float] = {}
+        self.watchdog = Watchdog(self.parts / "progress",
+                                 limit_for(cfg.speed, cfg.quantum_ns, cfg.watchdog_s))
 
     def spawn(self) -> None:
         self.parts.mkdir(parents=True, exist_ok=True)
         cfg_file = self.parts / "config.json"
+        progress.create(self.parts / "progress")
         cfg_file.write_text(json.dumps({"run": self.cfg.to_dict(), "out_dir": str(self.out),
-                                        "room_path": self.cfg.room}))
+                                        "room_path": self.cfg.room,
+                                        "progress": str(self.parts / "progress")}))
         ticks = {n: Channel.pair(n) for n in NAMES[1:]}
         bus = {n: Channel.pair(n) for n in ("locomotion-board", "light-board")}
         frames = Channel.pair("frames")            # sonar-board -> controller
@@ -115,28 +127,71 @@ class Launcher:
             cmd += [f"--fd={k}={v}" for k, v in fds[name].items()]
             if name == "controller":
                 cmd += ["--line", self.line_path]
-            self.procs[name] = subprocess.Popen(cmd, pass_fds=list(fds[name].values()))
+            self.procs[name] = subprocess.Popen(cmd, pass_fds=list(fds[name].values()), env=CHILD_ENV)
         for ch in [*(c for pair in [*ticks.values(), *bus.values(), frames] for c in pair)]:
             ch.close()
         for fd in (line_m, line_s, mon_m, mon_s):
             os.close(fd)
 
     def supervise(self) -> str | None:
-        """Wait for every process; returns a failure reason, or None for a normal end."""
-        failure = None
-        while len(self.exit_order) < len(self.procs):
-            if self.interrupted and failure is None:
-                failure = f"interrupted by {self.interrupted}"
-                self.terminate_all()
-            for name, p in self.procs.items():
-                if name in self.exit_order or not self._reap(name, p):
-                    continue
-                self.exit_order.append(name)
-                if p.returncode != 0 and failure is None:
-                    failure = self._blame(name, p.returncode)
+        """Wait for every process (woken by its exit, a signal or the watchdog's second);
+        returns a failure reason, or None for a normal end."""
+        failure, lost = None, None
+        wake_r, wake_w = os.pipe()
+        os.set_blocking(wake_r, False)
+        os.set_blocking(wake_w, False)
+        old_wakeup = signal.set_wakeup_fd(wake_w)
+        exits = {os.pidfd_open(p.pid): name for name, p in self.procs.items()}
+        try:
+            while len(self.exit_order) < len(self.procs):
+                if self.interrupted and failure is None:
+                    failure = f"interrupted by {self.interrupted}"
                     self.terminate_all()
-            time.sleep(0.01)
+                for name, p in self.procs.items():
+                    if name in self.exit_order or not self._reap(name, p):
+                        continue
+                    self.exit_order.append(name)
+                    if p.returncode == EXIT_PEER_LOST:
+                        lost = lost or (name, time.monotonic())
+                    elif p.returncode != 0 and failure is None:
+                        failure = self._died(name, p.returncode)
+                        self.terminate_all()
+                # A process that lost a neighbour ends first; the neighbour that really failed
+                # shows its own status a moment later (it writes its files first).
+                if lost and failure is None and (time.monotonic() - lost[1] > PEER_GRACE_S or
+                                                 len(self.exit_order) == len(self.procs)):
+                    failure = self._died(lost[0], EXIT_PEER_LOST)
+                    self.terminate_all()
+                stuck = self.watchdog.check({n: p.pid for n, p in self.procs.items()
+                                             if p.returncode is None})
+                if stuck and failure is None:
+                    failure = stuck
+                    print(f"sim: {stuck}", file=sys.stderr)
+                    self.terminate_all()
+                ready, _, _ = select.select([*exits, wake_r], [], [], 0.1 if lost else 1.0)
+                for fd in ready:
+                    if fd == wake_r:
+                        os.read(wake_r, 512)
+                    else:
+                        os.close(fd)
+                        del exits[fd]
+        finally:
+            signal.set_wakeup_fd(old_wakeup)
+            for fd in (*exits, wake_r, wake_w):
+                os.close(fd)
         return failure
+
+    def last_virtual_ns(self) -> int:
+        try:
+            return int(round(progress.read(self.parts / "progress")["world"]["t"] * 1e9))
+        except (OSError, ValueError):
+            return 0
+
+    def remove_socket(self) -> None:
+        """The bus monitor's socket, left behind when the controller was killed."""
+        sock = self.out / "bus.sock"
+        if sock.is_socket() and not sock.is_symlink():
+            sock.unlink()
 
     def _reap(self, name: str, p: subprocess.Popen) -> bool:
         """Non-blocking wait that also keeps the process's peak memory (ru_maxrss)."""
@@ -153,14 +208,11 @@ class Launcher:
         self.cpu_s[name] = round(usage.ru_utime + usage.ru_stime, 3)
         return True
 
-    def _blame(self, name: str, code: int) -> str:
-        if code == EXIT_PEER_LOST:          # a neighbour went first: find the one that really died
-            time.sleep(0.2)
-            for other, p in self.procs.items():
-                if other != name and p.poll() not in (None, 0, EXIT_PEER_LOST):
-                    name, code = other, p.returncode
-                    break
+    @staticmethod
+    def _died(name: str, code: int) -> str:
         how = f"signal {-code}" if code < 0 else f"exit status {code}"
+        if code == EXIT_PEER_LOST:
+            how += ": it lost a neighbour, and no other process failed"
         return f"{name} process died ({how})"
 
     def terminate_all(self) -> None:
@@ -247,6 +299,8 @@ def main(argv=None) -> int:
     wall0 = time.monotonic()
     print(f"run directory: {out}")
     launcher.spawn()
+    # matplotlib takes ~1.5 s to import: the idle launcher does it while the run runs
+    threading.Thread(target=importlib.import_module, args=("world.plot",), daemon=True).start()
     print(f"sonar line: {launcher.line_path}")
     print(f"sonar monitor: {launcher.monitor_path}")
     if cfg.trace:
@@ -256,7 +310,9 @@ def main(argv=None) -> int:
     wall = time.monotonic() - wall0
     stats, events = launcher.collect()
     wstats = stats.get("world", {})
-    virtual_ns = wstats.get("virtual_ns", 0)
+    # a world killed before writing its part still left its last quantum in the progress slots
+    virtual_ns = wstats.get("virtual_ns") or launcher.last_virtual_ns()
+    launcher.remove_socket()
     processes = [{"name": n, "pid": p.pid, "exit_code": p.returncode,
                   "peak_rss_kb": launcher.peak_rss_kb.get(n), "cpu_seconds": launcher.cpu_s.get(n)}
                  for n, p in launcher.procs.items()]

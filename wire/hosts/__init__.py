@@ -20,11 +20,16 @@ Per quantum [t0, t1) (the README's architecture section has the diagram):
   boards     apply each cycle at its own time, run to t1 at the end, report (locomotion: PWM/SIGN
              and the controller's status, which rides on its end-of-quantum record).
 """
-from wire.busmaster import BusMaster
-from wire.hosts.controller import ControllerHost
-from wire.hosts.light import LightHost
-from wire.hosts.locomotion import LocomotionHost
-from wire.hosts.sonar import SonarHost
-from wire.hosts.world import WorldHost
+# Imported on first use, so that a process imports only its own host (python-can, numpy and
+# pymunk are a large part of a process's start-up).
+_WHERE = {"BusMaster": "wire.busmaster", "ControllerHost": "wire.hosts.controller",
+          "LightHost": "wire.hosts.light", "LocomotionHost": "wire.hosts.locomotion",
+          "SonarHost": "wire.hosts.sonar", "WorldHost": "wire.hosts.world"}
+__all__ = sorted(_WHERE)
 
-__all__ = ["BusMaster", "ControllerHost", "LightHost", "LocomotionHost", "SonarHost", "WorldHost"]
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module 'wire.hosts' has no attribute {name!r}")
+    import importlib
+    return getattr(importlib.import_module(_WHERE[name]), name)

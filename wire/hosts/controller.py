@@ -10,6 +10,7 @@ its end-of-quantum record to the locomotion board and from there to the world.
 from __future__ import annotations
 
 import os
+import select
 import tty
 from pathlib import Path
 
@@ -19,6 +20,7 @@ from wire.busmaster import BusMaster
 from wire.channel import Channel, ChannelClosed
 from wire.events import EventSink
 from wire.faults import FaultSet
+from wire.progress import NoProgress
 from wire.sched import Scheduler
 from wire.trace import BusTrace, serial_line
 from wire.vcd import PinLog
@@ -94,6 +96,9 @@ class ControllerHost:
         self.sched.run_until(t0)
         if frames and self.line_in is not None:
             data = self.line_in(len(frames))
+            if len(data) < len(frames):          # another reader of the line pty took them
+                self.events.protocol("sonar-serial", "line-bytes-lost", expected=len(frames),
+                                     read=len(data))
             frames = [(t, bit, b) for (t, bit, _), b in zip(frames, data)]
         if self._uart_faults:
             self._breaks(t0)
@@ -166,23 +171,27 @@ class ControllerHost:
                 fh.write(",".join(str(v) for v in row) + "\n")
 
 
-def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg) -> None:
+def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg,
+                   progress=NoProgress()) -> None:
     """Quanta 0, 1, ... until the limit or the mission's result (the world stops at the same
     quantum: it sees the result on the same quantum's status), then wait for the world's STOP."""
     q, limit = cfg.quantum_ns, cfg.limit_ns
     t, sonar_next, line = 0, 0, []
     while t < limit:
         t1 = t + q
+        progress.at(t, "")
         host.begin(t, line)
         status = host.run(t1)
         if status and "result" in status:
             break
         line = []
         if sonar_next is not None and sonar_next < t1:    # the board ran this quantum: its frames
+            progress.waiting("sonar FRAMES")
             t_frames, sonar_next, line = m.parse_sonar_frames(frames.recv())
             if t_frames != t1:
                 raise ChannelClosed(f"sonar frames for {t_frames} ns in the quantum ending {t1} ns")
         t = t1
+    progress.waiting("world STOP")
     while world.recv()[:1] != m.STOP:
         pass
 
@@ -193,9 +202,18 @@ def open_line_client(path: str) -> int:
     return fd
 
 
-def read_exactly(fd: int, n: int) -> bytes:
+LINE_WAIT_S = 5.0     # wall time to wait for bytes the board has already written
+
+
+def read_exactly(fd: int, n: int, wait_s: float = LINE_WAIT_S) -> bytes:
+    """The n bytes the board wrote to the line before its FRAMES message. They are there at once
+    (a pty passes them within microseconds); bytes still missing after `wait_s` were read by
+    another process holding the line open, and the quantum goes on with fewer (reported as
+    `line-bytes-lost`). The wait only ends a broken case: it never changes a normal run."""
     out = bytearray()
     while len(out) < n:
+        if not select.select([fd], [], [], wait_s)[0]:
+            break
         chunk = os.read(fd, n - len(out))
         if not chunk:
             raise ChannelClosed("sonar line")

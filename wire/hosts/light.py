@@ -11,6 +11,7 @@ from wire import messages as m
 from wire.channel import Channel
 from wire.faults import data_faults
 from wire.hosts.board import BoardHost, serve_bus_packet
+from wire.progress import NoProgress
 
 
 class LightHost(BoardHost):
@@ -23,6 +24,7 @@ class LightHost(BoardHost):
     def __init__(self, cfg, ldr_source):
         self.ldr_source = ldr_source       # callable() -> (left_v, right_v) from the world
         self.cycle_t = 0                   # the time of the cycle being served (for ldr_source)
+        self.progress = NoProgress()
         super().__init__(cfg)
 
     def _make_board(self):
@@ -42,9 +44,10 @@ class LightHost(BoardHost):
         """Nothing to do: the ADC's own events run when the next cycle brings the board up to time."""
 
 
-def run_light(host: LightHost, world: Channel, bus: Channel) -> None:
+def run_light(host: LightHost, world: Channel, bus: Channel, progress=NoProgress()) -> None:
     """Serve bus cycles (each write acknowledged) until the world says STOP."""
     while True:
+        progress.at(host.sched.now, "bus cycle")
         ready, _, _ = select.select([world, bus], [], [])
         if world in ready:
             world.recv()
@@ -56,6 +59,7 @@ def world_ldr(host: LightHost, world: Channel):
     """The LDR source of a light-board process: the world's volts at the end of the quantum that
     holds the cycle being served (the world holds the answer until it has stepped that far)."""
     def ldr():
+        host.progress.waiting("world LDR")
         world.send(m.ldr_query(host.cycle_t))
         return m.LDR.unpack(world.recv())
     return ldr

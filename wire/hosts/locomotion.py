@@ -8,6 +8,7 @@ from __future__ import annotations
 from wire import messages as m
 from wire.channel import Channel
 from wire.hosts.board import BoardHost, serve_bus_quantum
+from wire.progress import NoProgress
 from wire.sched import MS
 
 ENCODER_STEP_NS = MS           # the encoders reach the HCTLs at this resolution (the world's ms)
@@ -61,15 +62,18 @@ class LocomotionHost(BoardHost):
         return m.MOTORS.pack(*out["left"], *out["right"])
 
 
-def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel) -> None:
+def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel, progress=NoProgress()) -> None:
     """Per quantum: the world's TICK (encoder counts), the controller's cycles up to its END
     (usually already waiting: the controller runs ahead), then DONE with PWM/SIGN and the
     controller's status for the world."""
     while True:
+        progress.waiting("world TICK")
         msg = tick.recv()
         if msg[:1] == m.STOP:
             return
-        t0, _, encoders = m.parse_tick(msg)
+        t0, t1, encoders = m.parse_tick(msg)
         host.begin(t0, encoders)
+        progress.at(t0, "controller END")
         status = serve_bus_quantum(host, bus)
         tick.send(m.loco_done(host.done(), status))
+        progress.at(t1)

@@ -15,6 +15,7 @@ from wire import messages as m
 from wire.channel import Channel, ChannelClosed
 from wire.events import EventSink
 from wire.faults import FaultSet
+from wire.progress import NoProgress
 from wire.sched import MS, S
 
 TRAJECTORY_PERIOD_NS = 100 * MS
@@ -192,7 +193,7 @@ class Pacer:
         return (t_ns / S) / max(1e-9, time.monotonic() - self.wall0)
 
 
-def run_world(host: WorldHost, chans: dict[str, Channel], cfg) -> None:
+def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgress()) -> None:
     """Per quantum: tick the sonar board if it has an event due, step the physics, hand the
     locomotion board its encoder counts, then answer pings and LDR queries until the board (and the
     sonar board, when ticked) report DONE. The controller is not ticked: it runs ahead on its own
@@ -214,6 +215,7 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg) -> None:
         host.step(t, t1)
         loco.send(m.tick(t, t1, host.encoders()))
         held = [(tq, ch) for tq, ch in held if not _answer_ldr(host, ch, tq, t1)]
+        progress.waiting("boards' DONE")
         while pending:
             ready, _, _ = select.select(list(by_fd), [], [])
             for fd in ready:
@@ -237,6 +239,7 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg) -> None:
                     pending.discard(name)
                     host.sonar_done(msg[1:])
         t = host.virtual_ns = t1
+        progress.at(t, "")
         if show and t % S == 0:
             sys.stderr.write(f"\r  t = {t / S:7.1f} s virtual   {pacer.rtf(t):6.1f}x real time   "
                              f"behaviour {host.behaviour:<24}")

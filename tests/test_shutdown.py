@@ -1,0 +1,145 @@
+"""Every exit path keeps the run's record: each signal to each process, a stopped process, a
+second reader on the sonar line. Five real processes each time (README, *Reliability*)."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from tests.test_sim import alive, assert_nothing_left, start_sim, summary
+
+NAMES = ("world", "sonar-board", "locomotion-board", "light-board", "controller")
+
+
+def pid_of(out: Path, name: str, timeout: float = 30) -> int:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        found = subprocess.run(["pgrep", "-f", f"wire.proc {name} --config {out}"],
+                               capture_output=True, text=True).stdout.split()
+        if found:
+            return int(found[0])
+        time.sleep(0.05)
+    raise AssertionError(f"{name} never started")
+
+
+def wait_virtual(out: Path, at_least_s: float, timeout: float = 60) -> None:
+    """Until the world's progress slot shows the run under way."""
+    from wire import progress
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        try:
+            if progress.read(out / ".parts" / "progress")["world"]["t"] >= at_least_s:
+                return
+        except (OSError, ValueError, KeyError):
+            pass
+        time.sleep(0.05)
+    raise AssertionError("the run never got going")
+
+
+def events(out: Path) -> list[dict]:
+    return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
+
+
+@pytest.mark.parametrize("name", NAMES)
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_path):
+    out = tmp_path / "run"
+    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=600", f"OUT={out}")
+    try:
+        pid = pid_of(out, name)
+        wait_virtual(out, 3.0)               # past the listing's 2 s wait: the bus is busy
+        os.kill(pid, sig)
+        p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1
+    s = summary(out)
+    assert s["outcome"] == "failure" and name in s["reason"], s["reason"]
+    assert s["virtual_seconds"] >= 3.0                # how far the run got, even with the world gone
+    if name != "controller" or sig != signal.SIGKILL:
+        assert s["bus"]["writes"] > 0                 # the controller's counts survive
+        assert (out / "sonar.csv").exists() and (out / "bus.asc").stat().st_size > 0
+    if name != "world" or sig != signal.SIGKILL:
+        assert s["distance_travelled_m"] >= 0 and (out / "trajectory.csv").exists()
+    exits = {e["name"]: e["exit_code"] for e in events(out) if e["kind"] == "process"}
+    # SIGTERM is caught (the process writes its files, then exits 128 + 15); SIGKILL cannot be
+    assert exits[name] == (143 if sig == signal.SIGTERM else -sig)
+    assert_nothing_left(s, out)
+
+
+def test_a_stopped_board_is_named_by_the_watchdog_and_the_run_ends(tmp_path):
+    out = tmp_path / "run"
+    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=600", "WATCHDOG=3", f"OUT={out}")
+    pid = None
+    try:
+        pid = pid_of(out, "sonar-board")
+        wait_virtual(out, 1.0)
+        os.kill(pid, signal.SIGSTOP)
+        _, err = p.communicate(timeout=90)
+    finally:
+        if pid and alive(pid):
+            os.kill(pid, signal.SIGCONT)
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1
+    s = summary(out)
+    assert s["outcome"] == "failure"
+    assert re.search(r"watchdog: .*sonar-board stopped", s["reason"]), s["reason"]
+    assert "world at" in s["reason"] and "waiting for" in s["reason"]
+    assert "watchdog" in err
+    assert_nothing_left(s, out)
+
+
+def steal_a_line_byte(line: str, controller: int, tries: int = 100) -> bytes:
+    """Read what the controller has not read yet: stopped, it cannot win the race for the bytes
+    the board has written (it reads a quantum's bytes when it begins the next one)."""
+    fd = os.open(line, os.O_RDONLY | os.O_NOCTTY | os.O_NONBLOCK)
+    try:
+        for _ in range(tries):
+            os.kill(controller, signal.SIGSTOP)
+            try:
+                time.sleep(0.05)
+                return os.read(fd, 64)
+            except BlockingIOError:
+                pass
+            finally:
+                os.kill(controller, signal.SIGCONT)
+            time.sleep(0.02)
+    finally:
+        os.close(fd)
+    return b""
+
+
+def test_a_second_reader_on_the_sonar_line_is_reported_and_the_run_goes_on(tmp_path):
+    out = tmp_path / "run"
+    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=30", "SPEED=2", f"OUT={out}")
+    try:
+        line = None
+        while line is None:
+            text = p.stdout.readline()
+            assert text, p.stderr.read()
+            m = re.match(r"sonar line: (\S+)", text)
+            line = m.group(1) if m else None
+        wait_virtual(out, 3.0)
+        stolen = steal_a_line_byte(line, pid_of(out, "controller"))
+        p.communicate(timeout=180)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert stolen
+    assert p.returncode == 0
+    s = summary(out)
+    assert s["virtual_seconds"] == 30.0
+    lost = [e for e in events(out) if e.get("what") == "line-bytes-lost"]
+    assert lost and sum(e["expected"] - e["read"] for e in lost) == len(stolen)
+    accepted_after = [row for row in (out / "sonar.csv").read_text().splitlines()[1:]
+                      if float(row.split(",")[0]) > lost[0]["t"] + 1.0]
+    assert accepted_after                             # later packets still parse

@@ -256,6 +256,26 @@ class Kernel:
             self._current = None
 
     def _yield(self) -> None:
+        """Give up the CPU. The choice run_until's loop would make is made here, so the next task
+        runs without a detour through the host's greenlet; the host gets control at the limit."""
+        me = self._current
+        while True:
+            if self.now_ns >= self._next_tick_ns:
+                self._process_ticks()
+            if self.now_ns >= self._limit:
+                break
+            tcb = self._highest_ready()
+            if tcb is None:
+                self.now_ns = min(self._next_tick_ns, self._limit)
+                continue
+            if tcb is not me:
+                self._current = tcb
+                glet = tcb.glet
+                if glet.parent is not self._host:
+                    glet.parent = self._host    # a task that returns ends in run_until's loop
+                glet.switch()
+            ports.bind(self)
+            return
         self._host.switch()
         ports.bind(self)
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import os
 import socket
+import stat
 
 MAX_PACKET = 1 << 16
 
@@ -63,15 +64,27 @@ class Channel:
 
 
 class Listener:
-    """A SEQPACKET server socket on a path; removes the path when closed."""
+    """A SEQPACKET server socket on a path, mode 0600 whatever the umask; removes the path when
+    closed. A stale socket at the path is replaced; anything else there is refused (ValueError)."""
 
     def __init__(self, path: str):
         self.path = path
-        if os.path.exists(path):
+        try:
+            st = os.lstat(path)
+        except FileNotFoundError:
+            pass
+        else:
+            if not stat.S_ISSOCK(st.st_mode):
+                raise ValueError(f"{path}: exists and is not a socket (not replaced)")
             os.unlink(path)
         self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
-        self.sock.bind(path)
+        old = os.umask(0o177)                 # the socket file is created by bind: 0600
+        try:
+            self.sock.bind(path)
+        finally:
+            os.umask(old)
         self.sock.listen(4)
+        self._ino = os.lstat(path).st_ino
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -82,7 +95,8 @@ class Listener:
 
     def close(self) -> None:
         self.sock.close()
-        try:
-            os.unlink(self.path)
+        try:                                  # only our own socket, not what replaced it since
+            if os.lstat(self.path).st_ino == self._ino:
+                os.unlink(self.path)
         except FileNotFoundError:
             pass

@@ -59,7 +59,7 @@ def main(argv=None) -> int:
     finally:
         # The host's traces are flushed (into the bus monitor too) before any channel closes.
         if host is not None:
-            finish(host, out, parts, args.name)
+            finish(host, out, parts, args.name, monitor)
         if monitor is not None:
             monitor.close()
     return code
@@ -118,13 +118,15 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
     return host, lambda: run_controller(host, world, frames, cfg, progress), monitor
 
 
-def finish(host, out: Path, parts: Path, name: str) -> None:
+def finish(host, out: Path, parts: Path, name: str, monitor=None) -> None:
     """Write the host's files and its part of the run's events and statistics."""
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     host.write_files(out)
     if getattr(host, "pins", None) is not None and host.pins.enabled:
         host.pins.save(parts / f"{name}.pins")
     stats = host.stats()
+    if monitor is not None:
+        stats["monitor"] = monitor.stats()
     if name == "world":
         stats["virtual_ns"] = getattr(host, "virtual_ns", 0)
         stats["stop"] = getattr(host, "stop", "lost")

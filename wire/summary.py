@@ -79,7 +79,8 @@ def build_summary(cfg: RunConfig, room_name: str, stats: dict, processes: list[d
                   "bytes": sonar.get("bytes_sent", 0)},
         "bus": {"cycles": ctl.get("reads", 0) + ctl.get("writes", 0), "reads": ctl.get("reads", 0),
                 "writes": ctl.get("writes", 0), "protocol_events": protocol_events,
-                "writes_by_address": ctl.get("writes_by_address", {})},
+                "writes_by_address": ctl.get("writes_by_address", {}),
+                "monitor": ctl.get("monitor")},          # clients of bus.sock (five processes)
         "collisions": wld.get("collisions", 0),
         "distance_travelled_m": wld.get("distance_travelled_m", 0.0),
         "final_pose": wld.get("final_pose"),

@@ -326,6 +326,14 @@ class _Line:
     def level(self, t: int) -> int:
         return 0 if self._at(t) >= 0 else 1
 
+    def levels(self, times) -> list[int]:
+        """`level` at each of `times` (a character's sample points, in one call)."""
+        starts, ends, out = self._starts, self._ends, []
+        for t in times:
+            i = bisect_right(starts, t) - 1
+            out.append(0 if i >= 0 and t < ends[i] else 1)
+        return out
+
     def next_space(self, t: int) -> int | None:
         """First time >= t at which the line is at space, among what has been delivered."""
         if self._at(t) >= 0:
@@ -379,7 +387,7 @@ class Uart16550:
         # not touched by Master Reset (§2.10: random at power-up; zero here, deterministically)
         self._dll = 0
         self._dlm = 0
-        self._eff_div = self._effective(0)  # derived from DLL/DLM, set where they are written
+        self._set_divisor()
         self._scr = 0
         self._rbr = 0                           # the RBR latch: the last character read
         self._t_baud = sched.now                # baud generator (16x ticks) restarted here
@@ -445,7 +453,7 @@ class Uart16550:
 
     @property
     def baud(self) -> float:
-        d = self._eff_divisor()
+        d = self._eff_div
         return self.clock_hz / (OVERSAMPLE * d) if d else 0.0
 
     @property
@@ -490,19 +498,17 @@ class Uart16550:
             self._event("rx-late", t_start_ns=t0, decided_to_ns=self._rx_pos)
 
     def _line_changed(self) -> None:
-        if self._eff_divisor() == 0 and not self._looped():
+        if self._eff_div == 0 and not self._looped():
             self._event("divisor-zero", during="receive")
         self._rx_advance()
 
     # ---- timing ---------------------------------------------------------------------------------
-    def _effective(self, divisor: int) -> int:
-        """The divisor the baud generator counts: 0 stays 0 (stopped) or is 65536 by policy."""
-        if divisor == 0 and self.divisor_zero is DivisorZero.MAX:
-            return 0x10000
-        return divisor
-
-    def _eff_divisor(self) -> int:
-        return self._eff_div
+    def _set_divisor(self) -> None:
+        """After a DLL/DLM write: the divisor the baud generator counts (0 stays 0, stopped, or is
+        65536 by policy) and the character time of each LCR framing at that divisor."""
+        d = self.divisor
+        self._eff_div = 0x10000 if d == 0 and self.divisor_zero is DivisorZero.MAX else d
+        self._char_ns = tuple(self._bits_ns(half_bits) for half_bits in _CHAR_HALF_BITS)
 
     def _tick_time(self, m: int) -> int:
         """Time of 16x tick m of the baud generator."""
@@ -542,7 +548,7 @@ class Uart16550:
         other = self._sin if line is self._loop else self._loop
         now = self.sched.now
         other.prune(now)
-        if self._eff_divisor() == 0:
+        if self._eff_div == 0:
             line.prune(now)
             return
         while True:
@@ -585,9 +591,11 @@ class Uart16550:
         stop_t = self._tick_time(ticks[-1])
         if not line.known(stop_t, now):
             return stop_t
-        tick_time, level = self._tick_time, line.level
-        bits = [level(tick_time(k)) for k in ticks]
-        byte = sum(b << i for i, b in enumerate(bits[:n]))
+        t_baud, div_ns, clock = self._t_baud, self._eff_div * 10**9, self.clock_hz
+        bits = line.levels([t_baud - (-k * div_ns // clock) for k in ticks])   # _tick_time(k)
+        byte = 0
+        for i in range(n):
+            byte |= bits[i] << i
         flags = 0
         if bits[-1] == 1:
             self._rx_state = _Rx.HUNT
@@ -658,8 +666,8 @@ class Uart16550:
     def _restart_timeout(self) -> None:
         self._cancel("timeout")
         self._timeout_pending = False
-        if self._fifo_on() and self._rx_fifo and self._eff_divisor():
-            delay = TIMEOUT_CHARS * self._bits_ns(self._char_half_bits())
+        if self._rx_fifo and self._eff_div and self._fifo_on():
+            delay = TIMEOUT_CHARS * self._char_ns[self._lcr & _LCR_FORMAT]
             self._handles["timeout"] = self.sched.schedule(delay, self._char_timeout)
 
     def _char_timeout(self) -> None:
@@ -675,7 +683,7 @@ class Uart16550:
     # ---- transmitter ----------------------------------------------------------------------------
     def _tx_kick(self) -> None:
         """Move the next byte from THR / the TX FIFO into the TSR and send it."""
-        if self._tsr_busy or not self._tx_fifo or self._eff_divisor() == 0:
+        if self._tsr_busy or not self._tx_fifo or self._eff_div == 0:
             return
         n, parity, _ = self._format()
         byte = self._tx_fifo.popleft() & ((1 << n) - 1)
@@ -810,7 +818,7 @@ class Uart16550:
                 self._tx_fifo[-1] = value
         else:
             self._tx_fifo.append(value)
-        if self._eff_divisor() == 0:
+        if self._eff_div == 0:
             self._event("divisor-zero", during="transmit")
         self._thr_ipending = False
         self._tx_kick()
@@ -819,7 +827,7 @@ class Uart16550:
     def _w_divisor(attr: str):
         def write(self, value: int) -> None:
             setattr(self, attr, value)
-            self._eff_div = self._effective(self.divisor)
+            self._set_divisor()
             self._t_baud = self.sched.now   # §2.2: writing DLL or DLM restarts the baud generator
             self._restart_rx()
             self._restart_timeout()

@@ -17,6 +17,7 @@ differences of the instruction counts are the writes' and the quanta's.
 """
 from __future__ import annotations
 
+import gc
 import gzip
 import pickle
 import sys
@@ -158,7 +159,9 @@ def save(log: list[tuple], path: str) -> None:
 
 def load(path: str) -> list[tuple]:
     with gzip.open(path, "rb") as fh:
-        return pickle.load(fh)
+        log = pickle.load(fh)
+    gc.freeze()         # the log's million objects are not the board's: keep them out of GC passes
+    return log
 
 
 def prefix(log: list[tuple], seconds: float) -> list[tuple]:
@@ -176,7 +179,7 @@ def quanta_only(log: list[tuple], setup_s: float = 2.5) -> list[tuple]:
 
 
 def bench(log: list[tuple], repeat: int = 5) -> dict:
-    """Min-of-`repeat` replay times: the whole stream, and its quanta alone (`quanta_only`);
+    """Min-of-`repeat` replay CPU times: the whole stream, and its quanta alone (`quanta_only`);
     a write costs the difference over the writes left out."""
     alone_stream = quanta_only(log)
     writes = sum(rec[0] == "w" for rec in log) - sum(rec[0] == "w" for rec in alone_stream)
@@ -187,9 +190,9 @@ def bench(log: list[tuple], repeat: int = 5) -> dict:
         times = []
         for _ in range(repeat):
             host = make_host()
-            t0 = time.perf_counter()
+            t0 = time.process_time()         # CPU time: the machine may be shared
             drive(host, stream)
-            times.append(time.perf_counter() - t0)
+            times.append(time.process_time() - t0)
         return min(times)
 
     full, alone = best(log), best(alone_stream)

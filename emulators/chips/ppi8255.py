@@ -201,7 +201,8 @@ class Ppi8255:
             self._report("unsupported-mode", value=value)
         self.control = value
         # Intel 8255A: every mode-set word clears all output latches, even with equal directions.
-        self.latch.update(A=0, B=0, C=0)
+        latch = self.latch
+        latch["A"] = latch["B"] = latch["C"] = 0
         for port in PORTS:
             self._emit(port)
 

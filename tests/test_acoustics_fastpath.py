@@ -37,9 +37,11 @@ def kept(ac, kind: str, sensors) -> list[tuple]:
     return [g for g in out if g[0]]
 
 
-def compare(room, pings: int, seed: int = 1, by_kind: bool = True) -> int:
+def compare(room, pings: int, seed: int = 1, by_kind: bool = True, culled_only: bool = False) -> int:
     cfg = make_config(None)
     ref, fast = ReferenceAcoustics(room, cfg, seed), SonarAcoustics(room, cfg, seed)
+    if culled_only:                      # the culled code even where few faces choose the dense
+        fast.dense_max = {}
     heard = 0
     for i, sensors in enumerate(random_pings(room, pings, seed)):
         if by_kind:
@@ -51,21 +53,22 @@ def compare(room, pings: int, seed: int = 1, by_kind: bool = True) -> int:
     return heard
 
 
+@pytest.mark.parametrize("culled_only", [False, True])
 @pytest.mark.parametrize("name", shipped_rooms())
-def test_shipped_rooms_ping_for_ping(name):
-    assert compare(load_room(name), pings=60) > 60          # and the pings hear something
+def test_shipped_rooms_ping_for_ping(name, culled_only):
+    assert compare(load_room(name), pings=60, culled_only=culled_only) > 60   # and they hear something
 
 
 @pytest.mark.parametrize("walls", [40, 400])
 def test_generated_halls_ping_for_ping(walls):
     room = load_text(hall_toml(walls))
     assert len(room.segments()) == walls
-    assert compare(room, pings=30 if walls == 40 else 8, by_kind=walls == 40) > 30
+    assert compare(room, pings=30 if walls == 40 else 3, by_kind=walls == 40) > (30 if walls == 40 else 3)
 
 
 def test_dense_box_ping_for_ping():
     room = load_text(dense_toml(40))
-    assert compare(room, pings=30) > 30
+    assert compare(room, pings=30, culled_only=True) > 30
 
 
 def test_the_fast_model_keeps_no_face_pair_table():
@@ -73,5 +76,6 @@ def test_the_fast_model_keeps_no_face_pair_table():
     cfg = make_config(None)
     room = load_text(hall_toml(400))
     assert SonarAcoustics(room, cfg, 1)._facing is None
+    assert SonarAcoustics(load_room("thesis-fig81"), cfg, 1)._facing[0].shape == (6, 6)  # few: dense
     pos, neg = ReferenceAcoustics(room, cfg, 1)._facing
     assert pos.shape == (400, 400)

@@ -600,6 +600,12 @@ class ReferenceAcoustics:
 CULL_DB = 0.5                 # extra slack on every level bound (rounding of the bounds themselves)
 CULL_DEG = 0.2                # the same on every least angle off the axis
 BOX_TOL_M = 1e-3              # face and leg bounding boxes grown by this for the occlusion test
+NEED_STEP_M = 0.01            # grid of the level-bound table
+IMAGE_TOL = 1e-4              # slack on the face parameters of the corner pre-test
+# up to this many faces a kind runs the reference's dense arrays (cheaper there; measured with
+# process CPU time on generated halls of 4-40 faces: the crossovers lie between these and 2x them)
+DENSE_MAX = {"_plane": 100, "_corner": 16, "_wall_cylinders": 24, "_diffuse": 60,
+             "_wall_wall_cylinders": 6}
 
 
 class SonarAcoustics(ReferenceAcoustics):
@@ -613,16 +619,25 @@ class SonarAcoustics(ReferenceAcoustics):
     dense faces x faces tables), and occlusion tests only faces whose box meets the leg's."""
 
     def __init__(self, room, cfg: dict, seed: int):
+        self.dense_max = dict(DENSE_MAX)
         super().__init__(room, cfg, seed)
         self._pat_sup = np.maximum.accumulate(self._pat[::-1])[::-1]     # best pattern at >= theta
         self._slack = 5 * cfg["sonar_amp_sigma_db"] + 1.0 + CULL_DB
+        grid = np.arange(0.0, MAX_RANGE_M + 2 * NEED_STEP_M, NEED_STEP_M)
+        self._need_tab = threshold_db(grid - 1e-9) - self._slack      # last entries: beyond 35 ft
         self._len2 = (self.e ** 2).sum(axis=1)
         self._lo = np.minimum(self.a, self.b) - BOX_TOL_M
         self._hi = np.maximum(self.a, self.b) + BOX_TOL_M
         self._reached: dict = {}
 
     def _faces_facing(self):
+        if self._dense("_corner"):
+            return super()._faces_facing()
         return None                     # computed per face pair where a corner needs it
+
+    def _dense(self, kind: str) -> bool:
+        """Few faces: the reference's dense arrays cost less than the bounds (the same paths)."""
+        return len(self.a) <= self.dense_max.get(kind, -1)
 
     def _facing_pairs(self, i: np.ndarray, j: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The reference's (pos, neg)[i, j] for the pairs (i, j) only."""
@@ -631,16 +646,25 @@ class SonarAcoustics(ReferenceAcoustics):
         return (side > EPS).any(axis=1), (side < -EPS).any(axis=1)
 
     def _need(self, r) -> np.ndarray:
-        """The level a path of half length >= r must exceed to be kept (less the cull slack)."""
-        return threshold_db(r) - self._slack
+        """The level a path of half length >= r must exceed to be kept (less the cull slack): M at
+        the grid point at or below r (M rises with r), by table."""
+        i = np.minimum((np.asarray(r) * (1.0 / NEED_STEP_M)).astype(np.int64), len(self._need_tab) - 1)
+        return self._need_tab[i]
 
     def _reach(self, p: np.ndarray, f: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For transducers at p facing f (K, 2) and every face (N): the least distance to the face,
         the largest one-way pattern (dB) toward any point of it and the least angle off the axis
         (deg) of its points, (K, N) each (the last few kept: every kind asks for the same rows)."""
         key = (p.tobytes(), f.tobytes())
-        if key in self._reached:
-            return self._reached[key]
+        if key not in self._reached:
+            if len(self._reached) > 4:
+                self._reached.clear()
+            pf = np.concatenate([p, f], axis=1)
+            uniq, back = np.unique(pf, axis=0, return_inverse=True)     # 9 pairs, 3 transducers
+            self._reached[key] = tuple(x[back.ravel()] for x in self._reach_rows(uniq[:, :2], uniq[:, 2:]))
+        return self._reached[key]
+
+    def _reach_rows(self, p, f):
         ap = self.a[None] - p[:, None, :]
         bp = self.b[None] - p[:, None, :]
         e = self.e[None]
@@ -663,13 +687,12 @@ class SonarAcoustics(ReferenceAcoustics):
         theta = np.where(on_axis | (dist < 1e-9), 0.0, theta)   # ... unless the axis meets the face
         step = self._theta[1] - self._theta[0]
         idx = np.clip(((theta - CULL_DEG) / step).astype(int), 0, len(self._pat_sup) - 1)
-        if len(self._reached) > 4:
-            self._reached.clear()
-        self._reached[key] = dist, self._pat_sup[idx], theta
-        return self._reached[key]
+        return dist, self._pat_sup[idx], theta
 
     # -- candidate paths, culled
     def _plane(self, pt, ft, pr, fr, slot):
+        if self._dense("_plane"):
+            return super()._plane(pt, ft, pr, fr, slot)
         if len(self.a) == 0:
             return []
         dt, bt, _ = self._reach(pt, ft)
@@ -720,13 +743,33 @@ class SonarAcoustics(ReferenceAcoustics):
             return None
         return tuple(np.concatenate(x) for x in zip(*rows))
 
+    def _corner_images(self, pt, pr, kk, w1, w2):
+        """Keep the rows whose unfolded path can exist: the transmitter's image in face 1 and the
+        receiver's image in face 2 are joined by a straight line through face 1, then face 2
+        (the reference's crossings, the same points; up to IMAGE_TOL, and nearly parallel kept)."""
+        src, dst = self._mirror_faces(pt[kk], pt[kk], w1)[0], self._mirror_faces(pr[kk], pr[kk], w2)[0]
+        d = dst - src
+        ok = np.ones(len(kk), dtype=bool)
+        for w in (w1, w2):
+            e, ap = self.e[w], self.a[w] - src
+            den = _cross(d, e)
+            flat = np.abs(den) <= 1e-9
+            den = np.where(flat, 1.0, den)
+            t, u = _cross(ap, e) / den, _cross(ap, d) / den
+            ok &= flat | ((t >= -IMAGE_TOL) & (t <= 1 + IMAGE_TOL) & (u >= -IMAGE_TOL) & (u <= 1 + IMAGE_TOL))
+        return kk[ok], w1[ok], w2[ok]
+
     def _corner(self, pt, ft, pr, fr, slot):
+        if self._dense("_corner"):
+            return super()._corner(pt, ft, pr, fr, slot)
         if len(self.a) < 2:
             return []
         rows = self._corner_pairs(pt, ft, pr, fr)
         if rows is None or len(rows[0]) == 0:
             return []
-        kk, w1, w2 = rows
+        kk, w1, w2 = self._corner_images(pt, pr, *rows)
+        if len(kk) == 0:
+            return []
         a1, n1, e1 = self.a[w1], self.n[w1], self.e[w1]
         a2, n2, e2 = self.a[w2], self.n[w2], self.e[w2]
         p0, q0 = pt[kk], pr[kk]
@@ -806,6 +849,8 @@ class SonarAcoustics(ReferenceAcoustics):
         return np.maximum((gap(pt) + gap(pr)) / 2, 0.0)
 
     def _wall_cylinders(self, pt, ft, pr, fr, slot):
+        if self._dense("_wall_cylinders"):
+            return super()._wall_cylinders(pt, ft, pr, fr, slot)
         nw = len(self.a)
         if len(self.cr) == 0 or nw == 0:
             return []
@@ -868,6 +913,8 @@ class SonarAcoustics(ReferenceAcoustics):
         return kp[order], w1[order], w2[order], ci[order]
 
     def _wall_wall_cylinders(self, pt, ft, pr, fr, slot):
+        if self._dense("_wall_wall_cylinders"):
+            return super()._wall_wall_cylinders(pt, ft, pr, fr, slot)
         if len(self.cr) == 0 or len(self.a) < 2:
             return []
         rows = self._wall_wall_rows(pt, ft, pr, fr)
@@ -895,18 +942,32 @@ class SonarAcoustics(ReferenceAcoustics):
         return [(slot[kp[idx]], path[idx], level[idx], legs)]
 
     def _diffuse_points(self, ps, fs):
-        """The reference's first hits of the beam rays, over the faces the ray fan can reach."""
-        k, nr = len(ps), len(self._rays)
+        """The reference's first hits of the beam rays: once per transducer (the rows repeat it
+        for each receiver), over the faces its ray fan can reach."""
+        if self._dense("_diffuse"):
+            return super()._diffuse_points(ps, fs)
         dist, _, theta = self._reach(ps, fs)
         fan = np.degrees(np.abs(self._rays).max()) + 0.5
-        cand = np.nonzero(((dist <= 2 * MAX_RANGE_M) & (theta <= fan)).any(axis=0))[0]
-        empty = np.zeros(0, dtype=int)
+        _, first, back = np.unique(np.concatenate([ps, fs], axis=1), axis=0,
+                                   return_index=True, return_inverse=True)
+        hits = [self._fan_hits(ps[k], fs[k], np.nonzero((dist[k] <= 2 * MAX_RANGE_M) & (theta[k] <= fan))[0])
+                for k in first]
+        kk, pts, wis = [], [], []
+        for k, j in enumerate(back.ravel()):
+            kk.append(np.full(len(hits[j][1]), k))
+            pts.append(hits[j][0])
+            wis.append(hits[j][1])
+        return np.concatenate(kk), np.concatenate(pts), np.concatenate(wis)
+
+    def _fan_hits(self, ps, fs, cand):
+        """One transducer's rays: (point, face) of the first hit of each ray that meets a rough face."""
+        nr = len(self._rays)
         if len(cand) == 0:
-            return empty, np.zeros((0, 2)), empty
-        kk = np.repeat(np.arange(k), nr)
-        ang = np.arctan2(fs[kk, 1], fs[kk, 0]) + np.tile(self._rays, k)
+            return np.zeros((0, 2)), np.zeros(0, dtype=int)
+        kk = np.zeros(nr, dtype=int)
+        ang = np.arctan2(fs[None][kk, 1], fs[None][kk, 0]) + self._rays
         d = np.stack([np.cos(ang), np.sin(ang)], axis=1) * 2 * MAX_RANGE_M
-        p0 = ps[kk]
+        p0 = ps[None][kk]
         a, e = self.a[cand], self.e[cand]
         ap = a[None] - p0[:, None, :]
         den = _cross(d[:, None, :], e[None])
@@ -916,10 +977,10 @@ class SonarAcoustics(ReferenceAcoustics):
         u = _cross(ap, d[:, None, :]) / den
         t = np.where(okd & (u >= 0) & (u <= 1) & (t > 1e-6), t, np.inf)
         wi = np.argmin(t, axis=1)                  # ties go to the lowest face index, as over all
-        tmin = t[np.arange(len(kk)), wi]
+        tmin = t[np.arange(nr), wi]
         wi = cand[wi]
         idx = np.nonzero(np.isfinite(tmin) & self.rough[wi])[0]
-        return kk[idx], p0[idx] + tmin[idx, None] * d[idx], wi[idx]
+        return p0[idx] + tmin[idx, None] * d[idx], wi[idx]
 
     def blocked(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The reference's test, of each leg against the faces whose box meets the leg's only."""

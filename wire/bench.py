@@ -1,9 +1,16 @@
-"""`make bench`: measures (never asserts) speed and memory of whole runs and of one ISA read.
+"""`make bench`: measures (never asserts) speed and memory, in one sitting.
 
-For `wander` and `map` at SPEED=0, tracing full (bus, serial and wires.vcd), on (the default: bus
-and serial) and off: virtual s, wall s, real-time factor, bus cycles per wall second, sonar bytes,
-peak RSS of each process; plus the round trip of one ISA read to a locomotion-board process
-(median, p99). Prints a table and writes bench.json.
+* a calibration loop (fixed pure-Python work): the host's own speed varies up to 3x between days,
+  so compare figures only beside the same calibration time;
+* whole runs with five processes, `wander` (empty) and `map` (thesis-fig81), 60 virtual s at
+  SPEED=0, tracing full (bus, serial and wires.vcd), on (the default) and off: wall s from
+  command to exit, real-time factor, CPU ms per virtual second and peak RSS of each process,
+  bus cycles per wall second, sonar bytes;
+* the same missions in one process (wire/inproc.py), tracing off;
+* start-up: a run of one quantum, command to exit;
+* ISA cycles to a locomotion-board process: posted writes per second, read round trip;
+* the acoustics cost per ping in rooms of 4, 40 and 400 wall faces (wire/bench_acoustics.py).
+Prints a table and writes bench.json.
 """
 from __future__ import annotations
 
@@ -21,27 +28,59 @@ from wire.channel import Channel
 from wire.config import RunConfig
 
 RUNS = [("wander", "empty", 60), ("map", "thesis-fig81", 60)]
-
-
 TRACES = {"full": ("TRACE=1", "VCD=1"),      # bus.asc, serial.log and wires.vcd
           "on": ("TRACE=1", "VCD=0"),        # the default: bus.asc and serial.log
           "off": ("TRACE=0", "VCD=0")}
+ACOUSTICS_WALLS = (4, 40, 400)
 
 
-def run_sim(mission: str, room: str, until: int, trace: str) -> dict:
+def calibration() -> dict:
+    """A fixed loop of interpreter work (min of 5): the yardstick for this sitting."""
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.perf_counter()
+        acc = 0
+        for i in range(1_000_000):
+            acc += i * i % 7
+        best = min(best, time.perf_counter() - t0)
+    return {"loop_1e6_ms": round(best * 1000, 1)}
+
+
+def run_sim(mission: str, room: str, until: float, trace: str) -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench-{mission}-") as tmp:     # nothing left in /tmp
-        return _run_sim_in(Path(tmp), mission, room, until, trace)
+        return _run_sim_in(Path(tmp) / "run", mission, room, until, trace)
 
 
-def _run_sim_in(out: Path, mission: str, room: str, until: int, trace: str) -> dict:
+def _run_sim_in(out: Path, mission: str, room: str, until: float, trace: str) -> dict:
     cmd = [sys.executable, "-m", "wire.sim", f"MISSION={mission}", f"ROOM={room}", f"UNTIL={until}",
            "SEED=1", f"OUT={out}", *TRACES[trace]]
+    t0 = time.perf_counter()
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0                 # command to exit, start-up included
     s = json.loads((out / "summary.json").read_text())
-    return {"mission": mission, "trace": trace, "virtual_s": s["virtual_seconds"], "wall_s": s["wall_seconds"],
-            "rtf": s["rtf"], "bus_cycles_per_wall_s": round(s["bus"]["cycles"] / s["wall_seconds"]),
-            "sonar_bytes": s["sonar"]["bytes"], "outcome": s["outcome"],
+    vs = s["virtual_seconds"]
+    return {"mission": mission, "trace": trace, "virtual_s": vs, "wall_s": round(wall, 2),
+            "rtf": round(vs / wall, 1), "run_wall_s": s["wall_seconds"],
+            "bus_cycles_per_wall_s": round(s["bus"]["cycles"] / wall), "sonar_bytes": s["sonar"]["bytes"],
+            "outcome": s["outcome"],
+            "cpu_ms_per_vs": {p["name"]: round(1000 * (p.get("cpu_seconds") or 0) / vs, 1)
+                              for p in s["processes"]},
             "peak_rss_kb": {p["name"]: p.get("peak_rss_kb") for p in s["processes"]}}
+
+
+def in_process(mission: str, room: str, until: float) -> dict:
+    from wire.inproc import run_inprocess
+    t0 = time.perf_counter()
+    s = run_inprocess(mission, room, seed=1, until_s=until)
+    wall = time.perf_counter() - t0
+    return {"mission": mission, "virtual_s": s["virtual_seconds"], "wall_s": round(wall, 2),
+            "rtf": round(s["virtual_seconds"] / wall, 1)}
+
+
+def start_up() -> dict:
+    """One quantum of wander, tracing off: what a run costs before and after its work."""
+    walls = [run_sim("wander", "empty", 0.005, "off")["wall_s"] for _ in range(3)]
+    return {"one_quantum_run_wall_s": min(walls)}
 
 
 def _board_server(fd: int, parent_fd: int) -> None:
@@ -58,7 +97,10 @@ def _board_server(fd: int, parent_fd: int) -> None:
         pass
 
 
-def isa_read_round_trip(n: int = 5000) -> dict:
+def isa_cycles(reads: int = 5000, quanta: int = 400) -> dict:
+    """Reads: the round trip of one `inportb`. Writes: `Write_To_Register`'s 7-cycle sequence
+    posted 100 times per quantum (the map mission's rate is ~20), each quantum ended and
+    waited for, so the board's own work per write is in the figure."""
     from wire.busmaster import RemoteBoard
     a, b = Channel.pair("bench")
     proc = multiprocessing.get_context("fork").Process(target=_board_server, args=(b.fileno(), a.fileno()),
@@ -67,36 +109,72 @@ def isa_read_round_trip(n: int = 5000) -> dict:
     b.close()
     board = RemoteBoard(a)
     samples = []
-    for i in range(n):
+    for i in range(reads):
         t0 = time.perf_counter_ns()
         board.cycle_read(0x30A, 1000 * i)
         samples.append(time.perf_counter_ns() - t0)
+    sequence = [(0x303, 0x80), (0x300, 0xFD), (0x302, 0x20), (0x300, 0xFF), (0x302, 0x55),
+                (0x300, 0xF7), (0x300, 0xFF)]           # R20H <- 55H on the left chip, as listed
+    t, writes = 1000 * reads + 1_000_000, 0
+    t0 = time.perf_counter()
+    for q in range(quanta):
+        for _ in range(100):
+            for address, value in sequence:
+                board.cycle_write(address, value, t)
+                t += 1000
+                writes += 1
+        board.cycle_read(0x30A, t)                        # waits for the board to apply them
+        t += 1000
+    write_s = time.perf_counter() - t0
     a.close()
     proc.join(5)
     if proc.is_alive():
         proc.terminate()
     samples.sort()
-    return {"reads": n, "median_us": round(statistics.median(samples) / 1000, 2),
-            "p99_us": round(samples[int(0.99 * n)] / 1000, 2)}
+    return {"reads": reads, "read_median_us": round(statistics.median(samples) / 1000, 2),
+            "read_p99_us": round(samples[int(0.99 * reads)] / 1000, 2),
+            "writes": writes, "writes_per_s": round(writes / write_s),
+            "write_us": round(1e6 * write_s / writes, 2)}
+
+
+def acoustics() -> list[dict]:
+    from wire.bench_acoustics import acoustics_cost
+    return [acoustics_cost(n) for n in ACOUSTICS_WALLS]
 
 
 def main() -> int:
-    results = {"runs": [], "isa_read": isa_read_round_trip(), "cpus": os.cpu_count()}
+    results = {"cpus": os.cpu_count(), "calibration": calibration(), "start_up": start_up(),
+               "isa": isa_cycles(), "runs": [], "in_process": [], "acoustics": acoustics()}
     for mission, room, until in RUNS:
         for trace in TRACES:
             results["runs"].append(run_sim(mission, room, until, trace))
-    print(f"{'mission':<8} {'trace':<5} {'virtual s':>9} {'wall s':>7} {'rtf':>6} {'cycles/s':>9} "
-          f"{'sonar B':>7}  peak RSS kB (world/sonar/loco/light/ctl)")
-    for r in results["runs"]:
-        rss = "/".join(str(v) for v in r["peak_rss_kb"].values())
-        print(f"{r['mission']:<8} {r['trace']:<5} {r['virtual_s']:>9.1f} {r['wall_s']:>7.2f} "
-              f"{r['rtf']:>6} {r['bus_cycles_per_wall_s']:>9} {r['sonar_bytes']:>7}  {rss}")
-    isa = results["isa_read"]
-    print(f"ISA read round trip to the locomotion-board process: median {isa['median_us']} µs, "
-          f"p99 {isa['p99_us']} µs ({isa['reads']} reads)")
+        results["in_process"].append(in_process(mission, room, until))
+    results["calibration_after"] = calibration()
+    print_table(results)
     Path("bench.json").write_text(json.dumps(results, indent=2) + "\n")
     print("wrote bench.json")
     return 0
+
+
+def print_table(r: dict) -> None:
+    cal = r["calibration"]["loop_1e6_ms"], r["calibration_after"]["loop_1e6_ms"]
+    print(f"calibration: 1e6-iteration loop {cal[0]} ms before, {cal[1]} ms after ({r['cpus']} CPUs)")
+    print(f"{'mission':<8} {'trace':<5} {'virt s':>6} {'wall s':>7} {'rtf':>6} {'cycles/s':>9} "
+          f"{'sonar B':>7}  CPU ms/vs (world/sonar/loco/light/ctl)  peak RSS MB")
+    for run in r["runs"]:
+        cpu = "/".join(f"{v:g}" for v in run["cpu_ms_per_vs"].values())
+        rss = "/".join(f"{(v or 0) / 1024:.0f}" for v in run["peak_rss_kb"].values())
+        print(f"{run['mission']:<8} {run['trace']:<5} {run['virtual_s']:>6.0f} {run['wall_s']:>7.2f} "
+              f"{run['rtf']:>6} {run['bus_cycles_per_wall_s']:>9} {run['sonar_bytes']:>7}  {cpu:<38} {rss}")
+    for run in r["in_process"]:
+        print(f"in one process: {run['mission']} {run['virtual_s']:.0f} s in {run['wall_s']} s = {run['rtf']}x")
+    print(f"start-up: a one-quantum run takes {r['start_up']['one_quantum_run_wall_s']} s, command to exit")
+    isa = r["isa"]
+    print(f"ISA to a locomotion-board process: read round trip median {isa['read_median_us']} µs, "
+          f"p99 {isa['read_p99_us']} µs; posted writes {isa['writes_per_s']}/s ({isa['write_us']} µs each)")
+    for a in r["acoustics"]:
+        print(f"acoustics: {a['walls']} walls {a.get('ms_per_ping')} ms per ping, "
+              f"peak {a.get('peak_mb')} MB")
 
 
 if __name__ == "__main__":

@@ -240,6 +240,12 @@ class Launcher:
         return stats, events
 
 
+def command_started_at() -> float:
+    """When this process started, on CLOCK_BOOTTIME (the clock of /proc/<pid>/stat)."""
+    start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
+    return start_ticks / os.sysconf("SC_CLK_TCK")
+
+
 def input_problem(cfg, room) -> str | None:
     """What makes these variables unusable in this room, found before anything starts."""
     from controller.mapfile import read_location_map
@@ -330,6 +336,8 @@ def main(argv=None) -> int:
     except Exception as exc:       # a plot must never lose the summary
         print(f"sim: trajectory.png not drawn: {exc}", file=sys.stderr)
     summary = build_summary(cfg, room.name, stats, processes, outcome, virtual_ns, wall, out, protocol)
+    if wstats.get("first_quantum_at"):          # command to the world's first quantum
+        summary["start_up_seconds"] = round(wstats["first_quantum_at"] - command_started_at(), 3)
     write_summary(out, summary)
     shutil.rmtree(launcher.parts, ignore_errors=True)
     print_result(summary, out)

@@ -205,6 +205,7 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
     held: list[tuple[int, Channel]] = []          # LDR queries from a quantum the world has not stepped
     t, stop = 0, "limit"
     host.virtual_ns = 0
+    host.first_quantum_at = time.clock_gettime(time.CLOCK_BOOTTIME)     # start-up, for the summary
     while t < limit:
         pacer.wait(t)
         t1 = t + q

@@ -131,6 +131,7 @@ def finish(host, out: Path, parts: Path, name: str, monitor=None) -> None:
         stats["virtual_ns"] = getattr(host, "virtual_ns", 0)
         stats["stop"] = getattr(host, "stop", "lost")
         stats["first_quantum_at"] = getattr(host, "first_quantum_at", None)
+        stats["loop_wall_s"] = getattr(host, "loop_wall_s", None)
     (parts / f"{name}.stats.json").write_text(json.dumps(stats))
     with open(parts / f"{name}.events.jsonl", "w") as fh:
         for ev in host.events.events:

@@ -338,6 +338,9 @@ def main(argv=None) -> int:
     summary = build_summary(cfg, room.name, stats, processes, outcome, virtual_ns, wall, out, protocol)
     if wstats.get("first_quantum_at"):          # command to the world's first quantum
         summary["start_up_seconds"] = round(wstats["first_quantum_at"] - command_started_at(), 3)
+    if wstats.get("loop_wall_s"):               # the quanta alone: what SPEED paces
+        summary["quanta_wall_seconds"] = round(wstats["loop_wall_s"], 3)
+        summary["quanta_rtf"] = round(virtual_ns / 1e9 / wstats["loop_wall_s"], 3)
     write_summary(out, summary)
     shutil.rmtree(launcher.parts, ignore_errors=True)
     print_result(summary, out)

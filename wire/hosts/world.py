@@ -250,6 +250,7 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
     if show:
         sys.stderr.write("\n")
     host.stop = stop
+    host.loop_wall_s = time.monotonic() - pacer.wall0     # first quantum to last (SPEED's check)
     for ch in chans.values():
         try:
             ch.send(m.STOP + stop.encode())

@@ -1,5 +1,6 @@
 """Every exit path keeps the run's record: each signal to each process, a stopped process, a
-second reader on the sonar line. Five real processes each time (README, *Reliability*)."""
+second reader on the sonar line; and SPEED holds real time. Five real processes each time
+(README, *Reliability*)."""
 from __future__ import annotations
 
 import json
@@ -143,3 +144,14 @@ def test_a_second_reader_on_the_sonar_line_is_reported_and_the_run_goes_on(tmp_p
     accepted_after = [row for row in (out / "sonar.csv").read_text().splitlines()[1:]
                       if float(row.split(",")[0]) > lost[0]["t"] + 1.0]
     assert accepted_after                             # later packets still parse
+
+
+def test_speed_1_holds_real_time_within_one_per_cent(tmp_path):
+    """SPEED paces on an absolute schedule (a late quantum is caught up, never carried as drift):
+    ten virtual seconds take ten wall seconds from the first quantum to the last."""
+    from tests.test_sim import sim
+    r = sim("MISSION=wander", "ROOM=empty", "UNTIL=10", "SPEED=1", "TRACE=0", f"OUT={tmp_path / 'run'}")
+    assert r.returncode == 0, r.stderr
+    s = summary(tmp_path / "run")
+    assert s["virtual_seconds"] == 10.0
+    assert abs(s["quanta_rtf"] - 1.0) <= 0.01, s["quanta_wall_seconds"]

@@ -19,8 +19,9 @@ delays, a task returning (treated as OSTaskDel of itself, reported).
 
 Bursts: `outportb_burst(cycles)` is a run of `outportb`s (and `spin_wait` CPU time) with the
 virtual times the calls one by one would have; when no tick and no `run_until` limit falls inside
-the run, it goes to the bus in one loop (Write_To_Register's 7 cycles), otherwise it is taken call
-by call, so a tick inside it preempts at the same cycle.
+the run, it goes to the bus in one loop (Write_To_Register's 7 cycles), or in one call to the io's
+`outportb_burst([(port, value, t_ns), ...])` if the io has one; otherwise it is taken call by call,
+so a tick inside it preempts at the same cycle.
 Not modelled: semaphores/mailboxes/queues (the program uses none), OSTaskSuspend, OSSched locks,
 stack checking, OSStatInit's CPU-usage measurement, interrupt nesting, DOS return.
 
@@ -71,6 +72,7 @@ class Kernel:
         if tick_hz <= 0 or io_cycle_ns < 0:
             raise KernelError("tick_hz must be > 0 and io_cycle_ns >= 0")
         self.io = io
+        self._io_burst = getattr(io, "outportb_burst", None)   # optional: cycles in one call
         self.tick_hz = tick_hz
         self.io_cycle_ns = io_cycle_ns
         self.events = events          # callable(dict) or None
@@ -166,6 +168,18 @@ class Kernel:
             self._call_by_call(cycles)      # a tick or the limit inside: outportb / burn decide
             return
         # Nothing can preempt before `end`: the same cycles at the same times, in one loop.
+        if self._io_burst is not None:
+            timed, t = [], self.now_ns
+            for port, value in cycles:
+                if port is None:
+                    t += int(value)
+                else:
+                    timed.append((port, value & 0xFF, t))
+                    t += cycle_ns
+            self._io_burst(timed)
+            self.now_ns = end
+            self.io_cycles += len(timed)
+            return
         out, t, n = self.io.outportb, self.now_ns, 0
         for port, value in cycles:
             if port is None:

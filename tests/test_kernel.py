@@ -219,13 +219,20 @@ def _write_to_register_call_by_call(motor, reg_address, value):
     ports.outportb(ppi_porta, strobes[3])
 
 
-def _bursts_against_ticks_and_limits(write, start_ns, step_ns):
+class BurstPortIO(PortIO):
+    """A bus that also takes a run of writes in one call, (port, value, t) each."""
+
+    def outportb_burst(self, cycles):
+        self.cycles.extend(("out", port, value, t) for port, value, t in cycles)
+
+
+def _bursts_against_ticks_and_limits(write, start_ns, step_ns, io_class=PortIO):
     """A low task writing HCTL registers back to back, a high task doing I/O at every tick (it
     preempts the writer at the first cycle boundary after the tick), the host stopping the
     kernel every `step_ns` (inside bursts too) and noting where it got control back. Ticks every
     50 us so that they fall at every point of a burst."""
     from controller.ports import LEFT, RIGHT
-    io = PortIO()
+    io = io_class()
     k = Kernel(io, tick_hz=20_000)
 
     def writer(_):
@@ -254,9 +261,10 @@ def _bursts_against_ticks_and_limits(write, start_ns, step_ns):
 @pytest.mark.parametrize("start_ns, step_ns", [(0, 3_777), (333, 3_000_000), (49_500, 1_001),
                                                (7_000, 13_000), (12_345, 250_000),
                                                (234, 14_234)])   # bursts ending at a limit
-def test_write_to_register_burst_gives_the_listings_cycles_and_times(start_ns, step_ns):
+@pytest.mark.parametrize("io_class", [PortIO, BurstPortIO])
+def test_write_to_register_burst_gives_the_listings_cycles_and_times(start_ns, step_ns, io_class):
     from controller.motion import Write_To_Register
-    burst = _bursts_against_ticks_and_limits(Write_To_Register, start_ns, step_ns)
+    burst = _bursts_against_ticks_and_limits(Write_To_Register, start_ns, step_ns, io_class)
     reference = _bursts_against_ticks_and_limits(_write_to_register_call_by_call, start_ns, step_ns)
     assert burst == reference
     cycles = [c for c in burst[0] if c[0] == "out"]

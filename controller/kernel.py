@@ -17,11 +17,13 @@ Supported: OSTaskCreateExt (immediate reschedule when the new task outranks its 
 OSTimeDly, OSTimeDlyHMSM with the 2.x tick formula, OSTimeGet, tick-driven preemption at I/O and
 delays, a task returning (treated as OSTaskDel of itself, reported).
 
-Bursts: `outportb_burst(cycles)` is a run of `outportb`s (and `spin_wait` CPU time) with the
-virtual times the calls one by one would have; when no tick and no `run_until` limit falls inside
-the run, it goes to the bus in one loop (Write_To_Register's 7 cycles), or in one call to the io's
-`outportb_burst([(port, value, t_ns), ...])` if the io has one; otherwise it is taken call by call,
-so a tick inside it preempts at the same cycle.
+Bursts: `outportb_burst(before, spin_ns, after)` is a run of `outportb`s, CPU time, a run of
+`outportb`s, with the virtual times the calls one by one would have; when no tick and no
+`run_until` limit falls inside the run, it goes to the bus in one loop (Write_To_Register's 7
+cycles), or in one call to the io's `outportb_burst([(port, value, t_ns), ...])` if the io has
+one; otherwise it is taken call by call, so a tick inside it preempts at the same cycle. A task
+that yields hands the CPU straight to the task run_until's loop would pick next.
+
 Not modelled: semaphores/mailboxes/queues (the program uses none), OSTaskSuspend, OSSched locks,
 stack checking, OSStatInit's CPU-usage measurement, interrupt nesting, DOS return.
 
@@ -157,40 +159,36 @@ class Kernel:
         if now >= self._next_tick_ns or now >= self._limit:
             self._time_passed(cur)
 
-    def outportb_burst(self, cycles) -> None:
-        """`outportb(port, value)` for each pair in order; a pair `(None, ns)` is `burn(ns)`."""
+    def outportb_burst(self, before, spin_ns: int, after) -> None:
+        """`outportb(port, value)` for each pair of `before`, `burn(spin_ns)`, each of `after`."""
         self._require_task()
-        cycle_ns = self.io_cycle_ns
-        end = self.now_ns
-        for port, value in cycles:
-            end += cycle_ns if port is not None else int(value)
+        cycle_ns, spin_ns = self.io_cycle_ns, int(spin_ns)
+        t = self.now_ns
+        end = t + (len(before) + len(after)) * cycle_ns + spin_ns
         if end >= self._next_tick_ns or end >= self._limit:
-            self._call_by_call(cycles)      # a tick or the limit inside: outportb / burn decide
+            self._call_by_call(before, spin_ns, after)  # a tick or the limit inside
             return
-        # Nothing can preempt before `end`: the same cycles at the same times, in one loop.
+        # Nothing can preempt before `end`: the same cycles at the same times, in one go.
         if self._io_burst is not None:
-            timed, t = [], self.now_ns
-            for port, value in cycles:
-                if port is None:
-                    t += int(value)
-                else:
-                    timed.append((port, value & 0xFF, t))
-                    t += cycle_ns
+            timed = [(port, value & 0xFF, t + i * cycle_ns)
+                     for i, (port, value) in enumerate(before)]
+            t += len(before) * cycle_ns + spin_ns
+            timed += [(port, value & 0xFF, t + i * cycle_ns)
+                      for i, (port, value) in enumerate(after)]
             self._io_burst(timed)
-            self.now_ns = end
-            self.io_cycles += len(timed)
-            return
-        out, t, n = self.io.outportb, self.now_ns, 0
-        for port, value in cycles:
-            if port is None:
-                t += int(value)
-                continue
-            self.now_ns = t
-            out(port, value & 0xFF, t)
-            t += cycle_ns
-            n += 1
+        else:
+            out = self.io.outportb
+            for port, value in before:
+                self.now_ns = t
+                out(port, value & 0xFF, t)
+                t += cycle_ns
+            t += spin_ns
+            for port, value in after:
+                self.now_ns = t
+                out(port, value & 0xFF, t)
+                t += cycle_ns
         self.now_ns = end
-        self.io_cycles += n
+        self.io_cycles += len(before) + len(after)
 
     def burn(self, ns: int) -> None:
         """The running task uses `ns` of CPU or bus time; a tick inside it may preempt."""
@@ -200,12 +198,13 @@ class Kernel:
             self._time_passed(cur)
 
     # ------------------------------------------------------------------ internals
-    def _call_by_call(self, cycles) -> None:
-        for port, value in cycles:
-            if port is None:
-                self.burn(value)
-            else:
-                self.outportb(port, value)
+    def _call_by_call(self, before, spin_ns: int, after) -> None:
+        for port, value in before:
+            self.outportb(port, value)
+        if spin_ns:
+            self.burn(spin_ns)
+        for port, value in after:
+            self.outportb(port, value)
 
     def _time_passed(self, cur: TaskControlBlock) -> None:
         """The running task's time reached a tick or the limit: ticks, then preempt or return."""

@@ -12,7 +12,7 @@ Set_Integral_Velocity and Read_Actual_Position. Added (not in the listing): Read
 from __future__ import annotations
 
 from controller.ports import (LEFT, RIGHT, con, current, inportb, outportb, outportb_burst,
-                              ppi_control, ppi_porta, ppi_portb, ppi_portc, reverse, spin, spin_wait)
+                              ppi_control, ppi_porta, ppi_portb, ppi_portc, reverse, spin_wait)
 
 INCHES_PER_REV = 8.29576         # wheel travel per revolution, used by Goto_Target
 COUNTS_PER_REV = 2000            # HEDS-5600, 500 slots, 4x quadrature
@@ -23,34 +23,29 @@ def _check_motor(motor: int) -> None:
         raise ValueError(f"motor must be LEFT (1) or RIGHT (0), not {motor!r}")
 
 
-_SPIN_CON = spin(con)
-
-
 def Write_To_Register(motor: int, reg_address: int, value: int) -> None:
     # The listing's outportb / spin_wait sequence, as one burst (ports.outportb_burst: same
     # cycles, same virtual times; ~580 calls per virtual second).
     _check_motor(motor)
     _note_mode_write(motor, reg_address)
     if motor == LEFT:
-        outportb_burst((
-            (ppi_control, 0x80),
-            (ppi_portc, reg_address),
-            (ppi_porta, 0xFD),               # ALE low
-            _SPIN_CON,                       # spin_wait(con)
-            (ppi_porta, 0xFA),               # ALE high, CS low, R/W low
-            (ppi_portc, value),
-            (ppi_porta, 0xFE),               # CS high
-            (ppi_porta, 0xFF)))              # R/W high
+        outportb_burst(((ppi_control, 0x80),
+                        (ppi_portc, reg_address),
+                        (ppi_porta, 0xFD)),          # ALE low
+                       con,                          # spin_wait(con)
+                       ((ppi_porta, 0xFA),           # ALE high, CS low, R/W low
+                        (ppi_portc, value),
+                        (ppi_porta, 0xFE),           # CS high
+                        (ppi_porta, 0xFF)))          # R/W high
     else:
-        outportb_burst((
-            (ppi_control, 0x80),
-            (ppi_portb, reg_address),
-            (ppi_porta, 0xDF),               # ALE low
-            _SPIN_CON,                       # spin_wait(con)
-            (ppi_porta, 0xAF),               # ALE high, CS low, R/W low
-            (ppi_portb, value),
-            (ppi_porta, 0xEF),               # CS high
-            (ppi_porta, 0xFF)))              # R/W high
+        outportb_burst(((ppi_control, 0x80),
+                        (ppi_portb, reg_address),
+                        (ppi_porta, 0xDF)),          # ALE low
+                       con,                          # spin_wait(con)
+                       ((ppi_porta, 0xAF),           # ALE high, CS low, R/W low
+                        (ppi_portb, value),
+                        (ppi_porta, 0xEF),           # CS high
+                        (ppi_porta, 0xFF)))          # R/W high
 
 
 def Read_Register(motor: int, reg_address: int) -> int:

@@ -8,10 +8,10 @@ The listing's busy delay `for (wait = 0; wait < con; wait++) ;` is `spin_wait(co
 costs SPIN_NS_PER_ITERATION of virtual CPU time per iteration. The figure is an estimate for
 Borland C 16-bit code on the 133 MHz 586 (about 8 clocks per unoptimised loop iteration).
 
-`outportb_burst(cycles)` is a fixed run of `outportb`s with `spin(count)` standing for
-`spin_wait(count)`: the same cycles at the same virtual times as the calls one by one, in one call
-into the CPU context (the helpers of motion.py write an HCTL register this way, ~580 times per
-virtual second).
+`outportb_burst(before, count, after)` is `outportb` for each (port, value) of `before`,
+`spin_wait(count)`, then `outportb` for each of `after`: the same cycles at the same virtual times
+as the calls one by one, in one call into the CPU context (motion.py's Write_To_Register writes
+an HCTL register this way, ~580 times per virtual second).
 """
 from __future__ import annotations
 
@@ -81,14 +81,9 @@ def spin_wait(count: int = con) -> None:
     current().burn(count * SPIN_NS_PER_ITERATION)
 
 
-def spin(count: int = con) -> tuple[None, int]:
-    """`spin_wait(count)` as an element of an `outportb_burst`."""
-    return (None, count * SPIN_NS_PER_ITERATION)
-
-
-def outportb_burst(cycles) -> None:
-    """`outportb(port, value)` for each (port, value) in order; a `spin(count)` is `spin_wait`."""
-    current().outportb_burst(cycles)
+def outportb_burst(before, count: int, after) -> None:
+    """`outportb` for each (port, value) of `before`, `spin_wait(count)`, each of `after`."""
+    current().outportb_burst(before, count * SPIN_NS_PER_ITERATION, after)
 
 
 class DirectIO:
@@ -111,12 +106,12 @@ class DirectIO:
         self.log.append(("out", port, value & 0xFF))
         self.now_ns += self.io_cycle_ns
 
-    def outportb_burst(self, cycles) -> None:
-        for port, value in cycles:
-            if port is None:
-                self.burn(value)
-            else:
-                self.outportb(port, value)
+    def outportb_burst(self, before, spin_ns: int, after) -> None:
+        for port, value in before:
+            self.outportb(port, value)
+        self.burn(spin_ns)
+        for port, value in after:
+            self.outportb(port, value)
 
     def burn(self, ns: int) -> None:
         self.now_ns += int(ns)

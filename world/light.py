@@ -58,6 +58,10 @@ class LightField:
                 on[t.side] = True
         return on
 
+    def torch_edges(self) -> list[float]:
+        """The times (s) at which `torch_on` can change: each window's start and end, as it compares."""
+        return sorted({t.at for t in self.torches} | {t.at + t.duration for t in self.torches})
+
     def lux(self, pose: tuple[float, float, float], t_s: float) -> tuple[float, float]:
         x, y, heading = pose
         th = math.radians(heading)

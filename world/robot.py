@@ -19,12 +19,26 @@ Deliberate choices (documented, configurable in DEFAULTS):
   L293D saturation drop = 1.4 V + 2.0 ohm * |I| (datasheet typical VOH + VOL: 2.6 V at 0.6 A,
   about 1.4 V at the few tens of mA this robot draws); transmission efficiency 0.8.
 Not modelled: pulley slip between motor and wheel, motor heating, PWM ripple within a step.
+
+Two implementations of a step's drive-train sums: `pre_step` + `post_step`, the reference, composed
+of the part models through pymunk's public Body API; `drive_fast`, both in one call, the same
+floating-point operations in the same order on locals, reading and writing the body through
+Chipmunk's C getters and setters (no Vec2d per access). They give bit-identical bodies, currents and
+counts (tests/test_physics_fast.py).
 """
 from __future__ import annotations
 
 import math
 
 import pymunk
+
+try:            # Chipmunk's C functions under pymunk's Body properties (pymunk 6.x/7.x internals)
+    from pymunk._chipmunk_cffi import lib as _cp
+    _GET_ANGLE, _GET_VEL, _GET_W = _cp.cpBodyGetAngle, _cp.cpBodyGetVelocity, _cp.cpBodyGetAngularVelocity
+    _SET_FORCE, _SET_TORQUE = _cp.cpBodySetForce, _cp.cpBodySetTorque
+    FAST_BODY_ACCESS = True
+except (ImportError, AttributeError):      # the reference path still works
+    FAST_BODY_ACCESS = False
 
 INCH = 0.0254
 G_ACCEL = 9.81
@@ -177,6 +191,7 @@ class Robot:
         self.shape.elasticity = 0.0
         self.shape.collision_type = ROBOT_COLLISION_TYPE
         space.add(self.body, self.shape)
+        self._bp = self.body._body if FAST_BODY_ACCESS else None    # the cpBody * for drive_fast
 
     # -- inputs and outputs
     def set_inputs(self, side: int, duty_pct: float, sign: int) -> None:
@@ -203,6 +218,16 @@ class Robot:
         self._roll = cfg["rolling_coeff"] * self.n_wheel
         self._cc = cfg["castor_coeff"] * self.n_castor
         self._lever = cfg["castor_offset_m"]
+        # drive_fast's constants in one tuple (one load instead of thirty), the part models' among
+        # them; the folded ones are the same products and sums pre_step forms every step
+        ml, mr = self.motors
+        bat, bridge = self.battery, self.bridge
+        self._fast_k = (self.half_track, bat.v0, bat.sag, bat.r, bridge.drop_v, bridge.drop_ohm,
+                        self._gear_per_r, self._decay, self._tq, self._roll,
+                        ml.ke, ml.r, ml.kt, ml.friction, mr.ke, mr.r, mr.kt, mr.friction,
+                        self._cc, self._lever, self._cc * self._lever, self._a, self._p, self._e,
+                        self._a + 2 * self._p, self._a + 2 * self._e * self.half_track,
+                        self.f_max, 2 * self.f_max, -self.mass)
 
     def pre_step(self, dt: float, t_s: float) -> None:
         """Motor currents, tyre forces (no-slip unless friction-limited), forces onto the body."""
@@ -250,6 +275,76 @@ class Robot:
         b.torque = (f_r - f_l) * h - c_om
         self._speed = math.hypot(vx, vy)
         self._om = om
+
+    def drive_fast(self, dt: float, t_s: float) -> float:
+        """`pre_step` then `post_step` (which needs nothing from the space's step) in one call, on
+        locals through the C accessors: every floating-point operation and its order kept, the part
+        models (Battery.volts, L293D.average_volts, the motors) inlined for both wheels."""
+        if dt != self._dt:
+            self._constants(dt)
+        (h, v0, sag, r_bat, drop_v, drop_ohm, gear_per_r, decay, tq, roll,
+         ke_l, r_l_ohm, kt_l, fr_l, ke_r, r_r_ohm, kt_r, fr_r,
+         cc, lever, cc_lever, a, p, e, den_sum, den_dif, fmax, lat_max, neg_mass) = self._fast_k
+        bp = self._bp
+        tanh = math.tanh
+        th = _GET_ANGLE(bp)
+        c, s = math.cos(th), math.sin(th)
+        vel = _GET_VEL(bp)
+        vx, vy = vel.x, vel.y
+        v = vx * c + vy * s
+        vlat = -vx * s + vy * c
+        om = _GET_W(bp)
+        ml, mr = self.motors
+        il, ir = ml.current, mr.current
+        supply = v0 - sag * t_s / 3600.0 - r_bat * (abs(il) + abs(ir))
+        supply = supply if supply > 0.0 else 0.0                       # max(0.0, ...)
+        u = self.u
+        u0, u1 = u
+        duty_l, duty_r = self.duty
+        sign_l, sign_r = self.sign
+        # left wheel
+        omega_m = u0 * gear_per_r
+        dv = supply - drop_v - drop_ohm * abs(il)
+        dv = dv if dv > 0.0 else 0.0
+        volts = (-dv if sign_l else dv) * duty_l
+        i_ss = (volts - ke_l * omega_m) / r_l_ohm
+        il = ml.current = i_ss + (il - i_ss) * decay
+        d0 = (kt_l * il - fr_l * tanh(omega_m)) * tq - roll * tanh(u0 / V_SMOOTH)
+        # right wheel
+        omega_m = u1 * gear_per_r
+        dv = supply - drop_v - drop_ohm * abs(ir)
+        dv = dv if dv > 0.0 else 0.0
+        volts = (-dv if sign_r else dv) * duty_r
+        i_ss = (volts - ke_r * omega_m) / r_r_ohm
+        ir = mr.current = i_ss + (ir - i_ss) * decay
+        d1 = (kt_r * ir - fr_r * tanh(omega_m)) * tq - roll * tanh(u1 / V_SMOOTH)
+        # castors, no-slip tyre forces within the friction limit, lateral grip
+        c_v = cc * tanh(v / V_SMOOTH)
+        c_om = cc_lever * tanh(om * lever / V_SMOOTH)
+        r_l = u0 + a * d0 - v + p * c_v + h * om - e * c_om
+        r_r = u1 + a * d1 - v + p * c_v - h * om + e * c_om
+        f_sum = (r_l + r_r) / den_sum
+        f_dif = (r_l - r_r) / den_dif
+        f_l = (f_sum + f_dif) / 2
+        f_r = (f_sum - f_dif) / 2
+        f_l = fmax if f_l > fmax else (-fmax if f_l < -fmax else f_l)
+        f_r = fmax if f_r > fmax else (-fmax if f_r < -fmax else f_r)
+        u[0] = u0 = u0 + a * (d0 - f_l)
+        u[1] = u1 = u1 + a * (d1 - f_r)
+        f_lat = neg_mass * vlat / dt
+        f_lat = lat_max if f_lat > lat_max else (-lat_max if f_lat < -lat_max else f_lat)
+        f_fwd = f_l + f_r - c_v
+        _SET_FORCE(bp, (f_fwd * c - f_lat * s, f_fwd * s + f_lat * c))
+        _SET_TORQUE(bp, (f_r - f_l) * h - c_om)
+        speed = self._speed = math.hypot(vx, vy)
+        self._om = om
+        # post_step
+        travelled = self.travelled
+        travelled[0] += u0 * dt
+        travelled[1] += u1 * dt
+        self._resting = (abs(u0) < 1e-7 and abs(u1) < 1e-7 and speed < 1e-7 and abs(om) < 1e-7
+                         and abs(il) < 1e-7 and abs(ir) < 1e-7)
+        return speed * dt
 
     def post_step(self, dt: float) -> float:
         """Advance the encoders; returns the distance the centre moved (at the step's start speed)."""

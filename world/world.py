@@ -5,6 +5,16 @@
 Walls and obstacles are static shapes; the robot is one dynamic circle driven by its wheel forces
 (`world.robot`). A step in which nothing can move (motors off, robot at rest) is skipped.
 
+Two physics paths, `World(..., physics=...)`, giving bit-identical results (tests/test_physics_fast.py):
+  "fast" (default)  `Robot.drive_fast`, then Chipmunk's cpSpaceStep called under the space's lock
+                    without `Space.step`'s Python bookkeeping (mass checks of new bodies, deferred
+                    adds and removes, post-step callbacks: the world's collision callbacks use none;
+                    a step that would need them goes through `Space.step`, or is refused if a callback
+                    asked for them); pose and encoder counts read without building Vec2ds
+  "reference"       `Robot.pre_step` and `Space.step`, pymunk's public API only
+"fast" falls back to "reference" where pymunk's internals it needs are missing (`World.physics`
+says which path runs).
+
 Inputs: PWM duty (0..100) and SIGN per motor, as the HCTL-1100s drive them (SIGN 0 = forward).
 Outputs: encoder counts, echo delays for a firing group, LDR divider volts, the true pose,
 collisions (contact starts with a wall or obstacle) and events.
@@ -20,6 +30,15 @@ import math
 
 import pymunk
 
+try:            # the C step under Space.step (pymunk 6.x/7.x internals); see `World._physics_step_fast`
+    from pymunk._chipmunk_cffi import lib as _cp
+    _CP_SPACE_STEP, _GET_POS, _GET_ANGLE = _cp.cpSpaceStep, _cp.cpBodyGetPosition, _cp.cpBodyGetAngle
+    _SPACE_BOOKKEEPING = ("_locked", "_bodies_to_check", "_removed_shapes", "_add_later", "_remove_later",
+                          "_post_step_callbacks")
+    _FAST_SPACE = all(hasattr(pymunk.Space(), a) for a in _SPACE_BOOKKEEPING)
+except (ImportError, AttributeError):
+    _FAST_SPACE = False
+
 from world import light as light_mod
 from world import robot as robot_mod
 from world import sonar as sonar_mod
@@ -27,6 +46,7 @@ from world import sonar as sonar_mod
 DEFAULTS = {"physics_dt_ns": 1_000_000, "collision_debounce_ns": 100_000_000}
 ALL_DEFAULTS = {**robot_mod.DEFAULTS, **sonar_mod.DEFAULTS, **light_mod.DEFAULTS, **DEFAULTS}
 STATIC_COLLISION_TYPE = 2
+PHYSICS_PATHS = ("fast", "reference")
 
 
 def make_config(config: dict | None) -> dict:
@@ -41,9 +61,11 @@ def make_config(config: dict | None) -> dict:
 
 class World:
     def __init__(self, room, *, seed: int, start: tuple[float, float, float] | None = None,
-                 sensor7_deg: int = 300, config: dict | None = None):
+                 sensor7_deg: int = 300, config: dict | None = None, physics: str = "fast"):
         if sensor7_deg not in (300, 315):
             raise ValueError(f"sensor7_deg must be 300 or 315, got {sensor7_deg!r}")
+        if physics not in PHYSICS_PATHS:
+            raise ValueError(f"physics must be one of {PHYSICS_PATHS}, got {physics!r}")
         self.room = room
         self.seed = seed
         self.sensor7_deg = sensor7_deg
@@ -71,6 +93,14 @@ class World:
         self._torch_state = {"left": False, "right": False}
         self.collisions = 0
         self.distance_travelled_m = 0.0
+        fast = physics == "fast" and _FAST_SPACE and robot_mod.FAST_BODY_ACCESS and not self.space.threaded
+        self.physics = "fast" if fast else "reference"
+        self._physics_step = self._physics_step_fast if fast else self._physics_step_reference
+        self._cp_space = self.space._space if fast else None
+        self._bp = self.robot.body._body if fast else None
+        self._has_torches = bool(room.torches)
+        self._torch_edges = self.light.torch_edges()
+        self._torch_next = -math.inf        # the first torch edge after the last look
 
     def _add_static(self) -> None:
         sb = self.space.static_body
@@ -129,13 +159,14 @@ class World:
 
     def step(self, dt_ns: int) -> None:
         target = self._now + int(dt_ns)
-        while self._phys_ns + self.dt_ns <= target:
+        dt_phys = self.dt_ns
+        while self._phys_ns + dt_phys <= target:
             self._physics_step()
         self._now = target
-        if self.room.torches:
+        if self._has_torches:
             self._check_torches()
 
-    def _physics_step(self) -> None:
+    def _physics_step_reference(self) -> None:
         r = self.robot
         self._phys_ns += self.dt_ns
         if r.at_rest():
@@ -144,8 +175,35 @@ class World:
         self.space.step(self.dt)
         self.distance_travelled_m += r.post_step(self.dt)
 
+    def _physics_step_fast(self) -> None:
+        r = self.robot
+        self._phys_ns += self.dt_ns
+        if r._resting and r.duty[0] == 0.0 and r.duty[1] == 0.0:        # r.at_rest()
+            return
+        dt = self.dt
+        moved = r.drive_fast(dt, self._phys_ns / 1e9)
+        # Space.step less its Python bookkeeping when there is none to do; the space stays locked
+        # during the C step as there (an add or remove from a callback is deferred)
+        sp = self.space
+        if sp._bodies_to_check or sp._removed_shapes:       # a body or shape added or removed since
+            sp.step(dt)
+        else:
+            sp._locked = True
+            try:
+                _CP_SPACE_STEP(self._cp_space, dt)
+            finally:
+                sp._locked = False
+            if sp._add_later or sp._remove_later or sp._post_step_callbacks:
+                raise RuntimeError("world: a collision callback deferred work to after the step; "
+                                   "the fast physics path does not do it (use physics='reference')")
+        self.distance_travelled_m += moved
+
     def _check_torches(self) -> None:
-        on = self.light.torch_on(self._now / 1e9)
+        t_s = self._now / 1e9
+        if t_s < self._torch_next:          # no torch can have switched since the last look
+            return
+        self._torch_next = min((e for e in self._torch_edges if e > t_s), default=math.inf)
+        on = self.light.torch_on(t_s)
         for side in ("left", "right"):
             if on[side] != self._torch_state[side]:
                 self._torch_state[side] = on[side]
@@ -153,9 +211,15 @@ class World:
 
     # -- outputs
     def encoder_counts(self) -> tuple[int, int]:
-        return self.robot.counts(0), self.robot.counts(1)
+        r = self.robot
+        travelled, travel = r.travelled, r.travel
+        # r.counts(0), r.counts(1), inlined: called every physics millisecond
+        return math.floor(travelled[0] / travel * 2000.0), math.floor(travelled[1] / travel * 2000.0)
 
     def pose(self) -> tuple[float, float, float]:
+        if self._bp is not None:
+            p = _GET_POS(self._bp)
+            return p.x, p.y, math.degrees(_GET_ANGLE(self._bp))
         b = self.robot.body
         return b.position.x, b.position.y, math.degrees(b.angle)
 

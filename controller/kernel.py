@@ -83,6 +83,8 @@ class Kernel:
         self._next_tick_ns = self._tick_time(1)
         self._tasks: dict[int, TaskControlBlock] = {}
         self._by_prio: list[TaskControlBlock] = []     # _tasks' values, highest priority first
+        self._delayed: list[TaskControlBlock] = []     # the tasks with dly > 0
+        self._hmsm: dict[tuple[int, int, int, int], int] = {}  # OSTimeDlyHMSM's tick counts
         self._current: TaskControlBlock | None = None
         self._host: greenlet.greenlet | None = None
         self._limit = 0
@@ -134,10 +136,14 @@ class Kernel:
             return
         cur.dly = int(ticks)
         cur.ready = False
+        self._delayed.append(cur)
         self._yield()
 
     def OSTimeDlyHMSM(self, h: int, m: int, s: int, ms: int) -> None:
-        self.OSTimeDly(hmsm_ticks(h, m, s, ms, self.tick_hz))
+        ticks = self._hmsm.get((h, m, s, ms))
+        if ticks is None:
+            ticks = self._hmsm[(h, m, s, ms)] = hmsm_ticks(h, m, s, ms, self.tick_hz)
+        self.OSTimeDly(ticks)
 
     def OSTimeGet(self) -> int:
         return self.ticks
@@ -223,11 +229,13 @@ class Kernel:
         """OSTimeTick for every tick boundary the clock has reached."""
         while self.now_ns >= self._next_tick_ns:
             self.ticks += 1
-            for tcb in self._by_prio:
-                if tcb.dly > 0:
-                    tcb.dly -= 1
-                    if tcb.dly == 0:
-                        tcb.ready = True
+            waking = False
+            for tcb in self._delayed:
+                tcb.dly -= 1
+                if tcb.dly == 0:
+                    tcb.ready = waking = True
+            if waking:
+                self._delayed = [tcb for tcb in self._delayed if tcb.dly]
             self._next_tick_ns = self._tick_time(self.ticks + 1)
 
     def _highest_ready(self) -> TaskControlBlock | None:

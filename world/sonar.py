@@ -605,7 +605,7 @@ IMAGE_TOL = 1e-4              # slack on the face parameters of the corner pre-t
 # up to this many faces a kind runs the reference's dense arrays (cheaper there; measured with
 # process CPU time on generated halls of 4-40 faces: the crossovers lie between these and 2x them)
 DENSE_MAX = {"_plane": 100, "_corner": 16, "_wall_cylinders": 24, "_diffuse": 60,
-             "_wall_wall_cylinders": 6}
+             "_wall_wall_cylinders": 6, "_edges": 16, "blocked": 24}
 
 
 class SonarAcoustics(ReferenceAcoustics):
@@ -810,6 +810,8 @@ class SonarAcoustics(ReferenceAcoustics):
         return [(slot[kk], path, level, [(pt[kk], p1), (p1, p2), (p2, pr[kk])])]
 
     def _edges(self, pt, ft, pr, fr, slot):
+        if self._dense("_edges"):
+            return super()._edges(pt, ft, pr, fr, slot)
         if len(self.verts) == 0:
             return []
         best = 2 * self._pat_sup[0] + self.cfg["sonar_edge_db"]
@@ -888,27 +890,20 @@ class SonarAcoustics(ReferenceAcoustics):
         level; half the path is also at least both distances to face 2 and to the circle."""
         dt, bt, _ = self._reach(pt, ft)
         dr, br, _ = self._reach(pr, fr)
-        h = (dt + dr) / 2
-        hc = self._circle_half(pt, pr)
+        hc = self._circle_half(pt, pr)                                   # (K, C)
         first = bt + br + 2 * self.refl[None]
-        rows = []
-        for k in range(len(pt)):
-            for c in range(len(self.cr)):
-                rad, g = self.cr[c], first[k] + self.crefl[c]
-                hk = np.maximum(h[k], hc[k, c])
-                spread = 10.0 * np.log10(rad / (rad + hk))
-                f1 = np.nonzero(g + spread > self._need(hk))[0]
-                if len(f1) == 0:
-                    continue
-                f2 = np.nonzero(g[f1].max() + spread > self._need(hk))[0]
-                half = np.maximum(hk[f1][:, None], hk[f2][None, :])
-                ok = (g[f1][:, None] + 2 * self.refl[f2][None, :] + 10.0 * np.log10(rad / (rad + half))
-                      > self._need(half)) & (f1[:, None] != f2[None, :])
-                i, j = np.nonzero(ok)
-                rows.append((np.full(len(i), k), f1[i], f2[j], np.full(len(i), c)))
-        if not rows:
+        rad = self.cr[None, :, None]
+        g = first[:, None, :] + self.crefl[None, :, None]                 # (K, C, N)
+        hk = np.maximum(((dt + dr) / 2)[:, None, :], hc[:, :, None])
+        kp, ci, w1 = np.nonzero(g + 10.0 * np.log10(rad / (rad + hk)) > self._need(hk))
+        if len(kp) == 0:
             return None
-        kp, w1, w2, ci = (np.concatenate(x) for x in zip(*rows))
+        half = np.maximum(hk[kp, ci, w1][:, None], hk[kp, ci])            # (rows, N): any face 2
+        rc = self.cr[ci][:, None]
+        ok = ((g[kp, ci, w1][:, None] + 2 * self.refl[None, :] + 10.0 * np.log10(rc / (rc + half))
+               > self._need(half)) & (w1[:, None] != np.arange(len(self.a))[None, :]))
+        i, w2 = np.nonzero(ok)
+        kp, w1, ci = kp[i], w1[i], ci[i]
         order = np.lexsort((ci, w2, w1, kp))
         return kp[order], w1[order], w2[order], ci[order]
 
@@ -982,8 +977,58 @@ class SonarAcoustics(ReferenceAcoustics):
         idx = np.nonzero(np.isfinite(tmin) & self.rough[wi])[0]
         return p0[idx] + tmin[idx, None] * d[idx], wi[idx]
 
+    def echoes(self, sensors: list[tuple[int, float, float, float]]) -> list[list[int]]:
+        """The reference's ping, with the occlusion of every kept candidate's legs tested in one
+        batch (the same legs, the same per-leg answers)."""
+        n = len(sensors)
+        if n == 0:
+            return []
+        pos = np.array([[s[1], s[2]] for s in sensors], dtype=float)
+        face = np.array([[math.cos(s[3]), math.sin(s[3])] for s in sensors], dtype=float)
+        ti, ri = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+        ti, ri = ti.ravel(), ri.ravel()
+        args = (pos[ti], face[ti], pos[ri], face[ri], ri + n * ti)
+        found = []
+        for kind in (self._plane, self._corner, self._edges, self._cylinders, self._wall_cylinders,
+                     self._diffuse, self._wall_wall_cylinders):
+            first_order = kind in (self._plane, self._edges, self._cylinders, self._diffuse)
+            found.extend((False, first_order, c) for c in kind(*args))
+        found.extend((True, False, c) for c in self._floor(*args))
+        sigma = self.cfg["sonar_amp_sigma_db"]
+        keeps, tested, ps, qs = [], [], [], []
+        for _, _, (code, path, level, legs) in found:
+            keep = level > threshold_db(path / 2) - 5 * sigma - 1.0
+            keeps.append(keep)
+            if legs and keep.any():
+                idx = np.nonzero(keep)[0]
+                tested.append((len(keeps) - 1, idx, len(legs)))
+                ps.extend(p[idx] for p, _ in legs)
+                qs.extend(q[idx] for _, q in legs)
+        if ps:
+            hit = self.blocked(np.concatenate(ps), np.concatenate(qs))
+            at = 0
+            for g, idx, nlegs in tested:
+                m = len(idx)
+                blocked = hit[at:at + m * nlegs].reshape(nlegs, m).any(axis=0)
+                at += m * nlegs
+                keeps[g][idx[blocked]] = False
+        slots, paths, levels, floor = [], [], [], []
+        for (is_floor, first_order, (code, path, level, _)), keep in zip(found, keeps):
+            code, path, level = code[keep], path[keep], level[keep]
+            if first_order:
+                code, path, level = self._multiples(code % n == code // n, code, path, level)
+            slots.append(code % n)
+            paths.append(path)
+            levels.append(level)
+            floor.append(np.full(len(path), is_floor))
+        slot, path, level, floor = (np.concatenate(x) for x in (slots, paths, levels, floor))
+        return [self._detect(sensors[s][0], path[slot == s], level[slot == s], floor[slot == s])
+                for s in range(n)]
+
     def blocked(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The reference's test, of each leg against the faces whose box meets the leg's only."""
+        if self._dense("blocked"):
+            return super().blocked(p, q)
         if len(p) == 0:
             return np.zeros(0, dtype=bool)
         out = np.zeros(len(p), dtype=bool)

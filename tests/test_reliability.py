@@ -49,7 +49,7 @@ def events(out: Path) -> list[dict]:
 
 
 @pytest.mark.parametrize("name", NAMES)
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL, signal.SIGHUP])
 def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_path):
     out = tmp_path / "run"
     p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=600", f"OUT={out}")
@@ -71,8 +71,28 @@ def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_pat
     if name != "world" or sig != signal.SIGKILL:
         assert s["distance_travelled_m"] >= 0 and (out / "trajectory.csv").exists()
     exits = {e["name"]: e["exit_code"] for e in events(out) if e["kind"] == "process"}
-    # SIGTERM is caught (the process writes its files, then exits 128 + 15); SIGKILL cannot be
-    assert exits[name] == (143 if sig == signal.SIGTERM else -sig)
+    # SIGTERM, SIGHUP, ... are caught (the process writes its files, then exits 128 + n);
+    # SIGKILL cannot be
+    assert exits[name] == (-sig if sig == signal.SIGKILL else 128 + sig)
+    assert_nothing_left(s, out)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_to_the_launcher_ends_every_process_with_the_record(sig, tmp_path):
+    out = tmp_path / "run"
+    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=600", f"OUT={out}")
+    try:
+        wait_virtual(out, 3.0)
+        p.send_signal(sig)
+        p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1
+    s = summary(out)
+    assert s["outcome"] == "failure" and signal.Signals(sig).name in s["reason"]
+    assert s["virtual_seconds"] >= 3.0 and s["bus"]["writes"] > 0
+    assert (out / "sonar.csv").exists() and (out / "trajectory.csv").exists()
     assert_nothing_left(s, out)
 
 

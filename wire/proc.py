@@ -19,6 +19,9 @@ from wire.config import RunConfig
 from wire.progress import NoProgress, Progress
 
 EXIT_PEER_LOST = 3
+# Signals whose default action would end a process without its files: each ends it cleanly instead
+ENDING_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2,
+                  signal.SIGALRM)
 BOARDS = ("sonar-board", "locomotion-board", "light-board", "controller")
 
 
@@ -40,7 +43,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)            # the launcher handles Ctrl-C
-    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    for sig in ENDING_SIGNALS:                              # end the loop, write files, exit 128+n
+        signal.signal(sig, lambda signum, _: sys.exit(128 + signum))
     cfg_path = Path(args.config)
     cfgd = json.loads(cfg_path.read_text())
     cfg = RunConfig.from_dict(cfgd["run"])
@@ -120,7 +124,8 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
 
 def finish(host, out: Path, parts: Path, name: str, monitor=None) -> None:
     """Write the host's files and its part of the run's events and statistics."""
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    for sig in ENDING_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
     host.write_files(out)
     if getattr(host, "pins", None) is not None and host.pins.enabled:
         host.pins.save(parts / f"{name}.pins")

@@ -26,7 +26,7 @@ from wire import progress
 from wire.channel import Channel
 from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
-from wire.proc import EXIT_PEER_LOST
+from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST
 from wire.rundir import RunDirError, overwrite_switch
 from wire.rundir import prepare as prepare_run_dir
 from wire.vcd import PIN_HOSTS, write_vcd
@@ -300,8 +300,8 @@ def main(argv=None) -> int:
 
     def on_signal(signum, _frame):
         launcher.interrupted = signal.Signals(signum).name
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for sig in (signal.SIGINT, *ENDING_SIGNALS):
+        signal.signal(sig, on_signal)
     wall0 = time.monotonic()
     print(f"run directory: {out}")
     launcher.spawn()

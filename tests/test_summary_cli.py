@@ -131,7 +131,8 @@ def test_counts_of_every_part_kept_and_every_missing_part_named(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert s["virtual_seconds"] == 2.5 and s["collisions"] == 1 and s["distance_travelled_m"] == 0.75
     assert s["bus"] | {"writes_by_address": {}} == {"cycles": 65, "reads": 40, "writes": 25,
-                                                     "protocol_events": 2, "writes_by_address": {}}
+                                                     "protocol_events": 2, "writes_by_address": {},
+                                                     "monitor": None}
     assert s["sonar"]["packets_accepted"] == 3 and s["sonar"]["packets_rejected"] == 1
     assert s["sonar"]["packets_sent"] == 0                                   # its part is unreadable
     assert s["reason"] == ("interrupted: the launcher died before writing the summary (made from the "

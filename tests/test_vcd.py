@@ -93,3 +93,27 @@ def test_without_vcd_1_it_is_left_out_and_the_rest_unchanged(tmp_path, wander):
     assert (tmp_path / "bus.asc").read_bytes() == (out / "bus.asc").read_bytes()
     first = json.loads((out / "summary.json").read_text())["digests"]
     assert first["wires"] and first["bus"] == s["digests"]["bus"]
+
+
+def test_a_spilled_pin_log_gives_the_same_part(tmp_path):
+    """In a run's process the log is spilled to disk as it grows (flat memory); the part is the
+    same bytes as the log kept whole."""
+    from wire.vcd import PinLog, load
+
+    class Clock:
+        now = 0
+    parts = []
+    for spill in (False, True):
+        log = PinLog(Clock(), prefix="t.")
+        log.SPILL_AT = 30                  # every ten changes
+        if spill:
+            log.spill_to(tmp_path / "p.pins.data")
+        for k in range(1000):
+            Clock.now = 10 * k
+            log.log("A", k % 2)
+            log.log("D", k % 5, 8)
+        if spill:
+            assert len(log.data) < 30      # most of it is on disk
+        log.save(tmp_path / f"p{spill}.pins")
+        parts.append(load(tmp_path / f"p{spill}.pins"))
+    assert parts[0] == parts[1] and len(parts[0][2]) == 2000 * 24

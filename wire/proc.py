@@ -54,6 +54,8 @@ def main(argv=None) -> int:
     host, code, monitor = None, 0, None
     try:
         host, loop, monitor = build(args.name, cfg, cfgd, out, fds, args.line)
+        if getattr(host, "pins", None) is not None and host.pins.enabled:
+            host.pins.spill_to(parts / f"{args.name}.pins.data")
         loop()
     except ChannelClosed as exc:
         sys.stderr.write(f"{args.name}: lost {exc} channel, ending\n")

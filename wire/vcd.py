@@ -23,7 +23,11 @@ class PinLog:
     """One host's pin changes: `log(net, level, width=1, t=None)` records when the level moves.
 
     Changes are kept as (t, net id, level) triples in one array of 64-bit ints (24 bytes each):
-    a map run logs about 25 000 pin changes per virtual second."""
+    a map run logs about 25 000 pin changes per virtual second. In a run's process the array is
+    spilled to `.parts/<name>.pins.data` every SPILL_AT ints (`spill_to`), so the process's
+    memory stays flat however long the run."""
+
+    SPILL_AT = 1 << 20                      # ints (8 MB)
 
     def __init__(self, clock, enabled: bool = True, prefix: str = ""):
         self.clock = clock                  # anything with .now (ns)
@@ -34,6 +38,7 @@ class PinLog:
         self.widths: list[int] = []
         self.last: list[int] = []
         self.data = array("q")
+        self._spill = None                  # (path, file) once spill_to was called
 
     def log(self, net: str, level: int, width: int = 1, t: int | None = None) -> None:
         i = self.index.get(net)
@@ -46,6 +51,15 @@ class PinLog:
             return
         self.last[i] = level
         self.data.extend((self.clock.now if t is None else t, i, level))
+        if self._spill is not None and len(self.data) >= self.SPILL_AT:
+            self._spill_now()
+
+    def spill_to(self, path: Path) -> None:
+        self._spill = (Path(path), open(path, "xb"))
+
+    def _spill_now(self) -> None:
+        self.data.tofile(self._spill[1])
+        self.data = array("q")
 
     def frame(self, net: str, t_start: int, bit_ns: int, byte: int) -> None:
         """An 8N1 UART frame on a line: start bit, D0..D7, stop bit."""
@@ -54,16 +68,31 @@ class PinLog:
             self.log(net, level, t=t_start + k * bit_ns)
 
     def part(self) -> tuple[list, list, bytes]:
-        return self.names, self.widths, self.data.tobytes()
+        if self._spill is None:
+            return self.names, self.widths, self.data.tobytes()
+        self._spill_now()
+        self._spill[1].flush()
+        return self.names, self.widths, self._spill[0].read_bytes()
 
     def save(self, path: Path) -> None:
+        """The part for the merge: names and widths, and the changes (or where they were spilled)."""
+        if self._spill is not None:
+            self._spill_now()
+            self._spill[1].close()
+            part = (self.names, self.widths, None, self._spill[0].name)
+        else:
+            part = (self.names, self.widths, self.data.tobytes())
         with open(path, "wb") as fh:
-            pickle.dump(self.part(), fh)
+            pickle.dump(part, fh)
 
 
 def load(path: Path) -> tuple[list, list, bytes]:
     with open(path, "rb") as fh:
-        return pickle.load(fh)
+        part = pickle.load(fh)
+    if len(part) == 4:                      # spilled beside the part
+        names, widths, _, data_name = part
+        return names, widths, (Path(path).parent / data_name).read_bytes()
+    return part
 
 
 PIN_HOSTS = ("sonar-board", "locomotion-board", "light-board", "controller")   # merge order

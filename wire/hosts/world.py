@@ -1,7 +1,9 @@
 """The world process: room, robot body, motors, encoders, sonar acoustics, light; the virtual clock.
 
 `WorldHost` holds the pymunk world; `run_world` is its process loop (`wire.proc world`), the one
-authority for virtual time: it alone decides when a quantum begins (README, *Virtual time*).
+authority for virtual time: the locomotion and sonar boards run a quantum only when the world
+ticks them, and the controller, which runs ahead on its own, only as far as the sonar frames and
+the boards' answers it has been given (README, *Synchronisation*). `SPEED` paces this loop.
 """
 from __future__ import annotations
 

@@ -723,13 +723,26 @@ class SonarAcoustics(ReferenceAcoustics):
         return [(slot[ki], path, level, [(pt[ki], pnt), (pnt, pr[ki])])]
 
     def _corner_pairs(self, pt, ft, pr, fr):
-        """(pair, face 1, face 2) rows that the level bound lets through, in the reference's order."""
+        """(pair, face 1, face 2) rows that can make a kept corner path, in the reference's order:
+        the level bound lets them through, and the unfolded path can exist: the transmitter's
+        image in face 1 and the receiver's image in face 2 are joined by a straight line through
+        face 1 and face 2 (the reference's two crossings, the same points, here up to IMAGE_TOL;
+        nearly parallel lines are kept)."""
         dt, bt, _ = self._reach(pt, ft)
         dr, br, _ = self._reach(pr, fr)
         b1, b2 = bt + self.refl[None], br + self.refl[None]
+        img_t, img_r = self._images(pt), self._images(pr)
         mono = np.all(pt == pr, axis=1)
+        ends = [(np.concatenate([pt[k], ft[k]]).tobytes(), np.concatenate([pr[k], fr[k]]).tobytes())
+                for k in range(len(pt))]
+        done: dict = {}
         rows = []
         for k in range(len(pt)):
+            back = done.get(ends[k][::-1])
+            if back is not None:            # the reverse pair's rows, faces swapped: the same paths
+                order = np.lexsort((back[0], back[1]))
+                rows.append((np.full(len(order), k), back[1][order], back[0][order]))
+                continue
             f1 = np.nonzero(b1[k] + b2[k].max() > self._need(dt[k] / 2))[0]
             f2 = np.nonzero(b2[k] + b1[k].max() > self._need(dr[k] / 2))[0]
             if len(f1) == 0 or len(f2) == 0:
@@ -738,26 +751,34 @@ class SonarAcoustics(ReferenceAcoustics):
                   > self._need((dt[k, f1][:, None] + dr[k, f2][None, :]) / 2))
             ok &= (f1[:, None] < f2[None, :]) if mono[k] else (f1[:, None] != f2[None, :])
             i, j = np.nonzero(ok)
-            rows.append((np.full(len(i), k), f1[i], f2[j]))
+            w1, w2 = f1[i], f2[j]
+            sx, sy = img_t[0][k, w1], img_t[1][k, w1]
+            dx, dy = img_r[0][k, w2] - sx, img_r[1][k, w2] - sy
+            good = self._may_cross(sx, sy, dx, dy, w1) & self._may_cross(sx, sy, dx, dy, w2)
+            rows.append((np.full(int(good.sum()), k), w1[good], w2[good]))
+            done[ends[k]] = (w1[good], w2[good])
         if not rows:
             return None
         return tuple(np.concatenate(x) for x in zip(*rows))
 
-    def _corner_images(self, pt, pr, kk, w1, w2):
-        """Keep the rows whose unfolded path can exist: the transmitter's image in face 1 and the
-        receiver's image in face 2 are joined by a straight line through face 1, then face 2
-        (the reference's crossings, the same points; up to IMAGE_TOL, and nearly parallel kept)."""
-        src, dst = self._mirror_faces(pt[kk], pt[kk], w1)[0], self._mirror_faces(pr[kk], pr[kk], w2)[0]
-        d = dst - src
-        ok = np.ones(len(kk), dtype=bool)
-        for w in (w1, w2):
-            e, ap = self.e[w], self.a[w] - src
-            den = _cross(d, e)
-            flat = np.abs(den) <= 1e-9
-            den = np.where(flat, 1.0, den)
-            t, u = _cross(ap, e) / den, _cross(ap, d) / den
-            ok &= flat | ((t >= -IMAGE_TOL) & (t <= 1 + IMAGE_TOL) & (u >= -IMAGE_TOL) & (u <= 1 + IMAGE_TOL))
-        return kk[ok], w1[ok], w2[ok]
+    def _images(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """x and y (K, N) of the positions p mirrored in every face's line (for the pre-test only)."""
+        n = self.n[None]
+        dist = ((p[:, None, :] - self.a[None]) * n).sum(-1)
+        img = p[:, None, :] - 2 * dist[..., None] * n
+        return img[..., 0], img[..., 1]
+
+    def _may_cross(self, sx, sy, dx, dy, w) -> np.ndarray:
+        """Where the segments (sx, sy) + [0, 1] (dx, dy) may cross faces w (up to IMAGE_TOL)."""
+        ex, ey = self.e[w, 0], self.e[w, 1]
+        px, py = self.a[w, 0] - sx, self.a[w, 1] - sy
+        den = dx * ey - dy * ex
+        flat = np.abs(den) <= 1e-9
+        den = np.where(flat, 1.0, den)
+        t = (px * ey - py * ex) / den
+        u = (px * dy - py * dx) / den
+        lo, hi = -IMAGE_TOL, 1 + IMAGE_TOL
+        return flat | ((t >= lo) & (t <= hi) & (u >= lo) & (u <= hi))
 
     def _corner(self, pt, ft, pr, fr, slot):
         if self._dense("_corner"):
@@ -767,9 +788,7 @@ class SonarAcoustics(ReferenceAcoustics):
         rows = self._corner_pairs(pt, ft, pr, fr)
         if rows is None or len(rows[0]) == 0:
             return []
-        kk, w1, w2 = self._corner_images(pt, pr, *rows)
-        if len(kk) == 0:
-            return []
+        kk, w1, w2 = rows
         a1, n1, e1 = self.a[w1], self.n[w1], self.e[w1]
         a2, n2, e2 = self.a[w2], self.n[w2], self.e[w2]
         p0, q0 = pt[kk], pr[kk]

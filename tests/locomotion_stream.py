@@ -12,6 +12,13 @@ the stats and the chips' snapshots. The replay is the differential oracle
     .venv/bin/python tests/locomotion_stream.py bench /tmp/loco.pickle.gz       # min of 5 replays
     valgrind --tool=callgrind .venv/bin/python tests/locomotion_stream.py drive /tmp/loco.pickle.gz 8
 
+`packets(log)` turns the log into what the board process gets: per quantum the TICK's counts,
+then the controller's packets of 12-byte cycle records (a packet ends after each read and at
+END, whose status tail must come back as it is). `drive_packets(host, plog, serve)` feeds them
+through `serve_bus_packet` record by record (`serve="records"`, the reference) or through
+`LocomotionHost.serve_packet` (`serve="packet"`, what `run_locomotion` uses);
+`bench PATH N packet` times that path (`records` the reference).
+
 `drive PATH SECONDS quanta` replays the quanta alone (`quanta_only`), `none` nothing: the
 differences of the instruction counts are the writes' and the quanta's.
 """
@@ -29,6 +36,8 @@ from emulators.boards.locomotion import LocomotionBoard
 from wire.config import RunConfig
 from wire.events import EventSink
 from wire.hosts import LocomotionHost
+from wire import messages as m
+from wire.hosts.board import serve_bus_packet, serve_bus_quantum
 from wire.messages import COUNTS
 from wire.sched import MS, Scheduler
 
@@ -145,6 +154,66 @@ def drive(host: LocomotionHost, log: list[tuple]) -> tuple[list, list]:
     return reads, dones
 
 
+def packets(log: list[tuple], most: int = 0) -> list[tuple]:
+    """The log as the board process gets it: ("b", t0, payload), ("q", [packet, ...]), ("d",).
+    A packet ends after a read, at END (with a status tail), or after `most` records (if set)."""
+    out, pkts, cur = [], [], []
+    for rec in log:
+        kind = rec[0]
+        if kind == "w":
+            cur.append(m.CYCLE.pack(m.CYCLE_WRITE, rec[2], rec[1], rec[3]))
+        elif kind == "r":
+            cur.append(m.CYCLE.pack(m.CYCLE_READ, 0, rec[1], rec[2]))
+        elif kind == "e":
+            cur.append(m.CYCLE.pack(m.CYCLE_END, 0, 0, rec[1]) + b"status %d" % rec[1])
+        else:
+            out.append(rec)
+            continue
+        if kind != "w" or len(cur) == most:
+            pkts.append(b"".join(cur))
+            cur = []
+        if kind == "e":
+            out.append(("q", pkts))
+            pkts = []
+    return out
+
+
+class FakeBus:
+    """A Channel's recv/send over a list of packets; keeps what is sent (read answers)."""
+
+    def __init__(self):
+        self.pending, self.sent = [], []
+        self.recv = self._recv
+        self.send = self.sent.append
+
+    def _recv(self) -> bytes:
+        return self.pending.pop()
+
+
+def drive_packets(host: LocomotionHost, plog: list[tuple], serve: str = "packet") -> tuple:
+    """Feed `packets(log)` to `host`; returns (read values, done payloads, status tails)."""
+    bus, dones, tails = FakeBus(), [], []
+    if serve == "packet":
+        quantum = serve_bus_quantum
+    else:
+        def quantum(host, bus):
+            while True:
+                tail = serve_bus_packet(host, bus, bus.recv())
+                if tail is not None:
+                    return tail
+    for rec in plog:
+        kind = rec[0]
+        if kind == "q":
+            bus.pending = rec[1][::-1]
+            tails.append(quantum(host, bus))
+            assert not bus.pending
+        elif kind == "b":
+            host.begin(rec[1], rec[2])
+        else:
+            dones.append(host.done())
+    return [b[0] for b in bus.sent], dones, tails
+
+
 def replay(log: list[tuple], host=None) -> dict:
     """Everything the board gives out when driven by `log`."""
     host = host or make_host()
@@ -178,9 +247,10 @@ def quanta_only(log: list[tuple], setup_s: float = 2.5) -> list[tuple]:
     return setup + [rec for rec in log[len(setup):] if rec[0] in "bed"]
 
 
-def bench(log: list[tuple], repeat: int = 5) -> dict:
+def bench(log: list[tuple], repeat: int = 5, serve: str = "calls") -> dict:
     """Min-of-`repeat` replay CPU times: the whole stream, and its quanta alone (`quanta_only`);
-    a write costs the difference over the writes left out."""
+    a write costs the difference over the writes left out. `serve`: "calls" drives the host's
+    methods one by one (as wire/inproc.py), "records"/"packet" its packets (`drive_packets`)."""
     alone_stream = quanta_only(log)
     writes = sum(rec[0] == "w" for rec in log) - sum(rec[0] == "w" for rec in alone_stream)
     quanta = sum(rec[0] == "e" for rec in log)
@@ -188,10 +258,12 @@ def bench(log: list[tuple], repeat: int = 5) -> dict:
 
     def best(stream):
         times = []
+        if serve != "calls":
+            stream = packets(stream)
         for _ in range(repeat):
             host = make_host()
             t0 = time.process_time()         # CPU time: the machine may be shared
-            drive(host, stream)
+            drive(host, stream) if serve == "calls" else drive_packets(host, stream, serve)
             times.append(time.process_time() - t0)
         return min(times)
 
@@ -208,7 +280,8 @@ def main(argv: list[str]) -> None:
         until = float(argv[2]) if len(argv) > 2 else 30
         save(record(until_s=until), path)
     elif what == "bench":
-        r = bench(load(path), repeat=int(argv[2]) if len(argv) > 2 else 5)
+        r = bench(load(path), repeat=int(argv[2]) if len(argv) > 2 else 5,
+                  serve=argv[3] if len(argv) > 3 else "calls")
         print(f"{r['writes']} writes, {r['quanta']} quanta, {r['virtual_s']:.1f} virtual s: "
               f"{r['ms_per_virtual_s']:.1f} ms per virtual s, {r['us_per_write']:.2f} us per "
               f"write, {r['us_per_quantum']:.1f} us per quantum")

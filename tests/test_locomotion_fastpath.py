@@ -138,3 +138,40 @@ def test_generated_streams_give_the_same_outputs(seed, policy):
     whats = {e["what"] for e in fast["events"]}
     assert {"bus-contention", "strobe-floating", "address-not-decoded"} <= whats
     assert fast == ref
+
+
+def both_serves(log, most=0):
+    """The board process's two ways through a stream's packets: record by record
+    (serve_bus_packet) and whole packets (LocomotionHost.serve_packet)."""
+    plog = S.packets(log, most)
+    out = []
+    for serve in ("records", "packet"):
+        host = S.make_host()
+        reads, dones, tails = S.drive_packets(host, plog, serve)
+        out.append({"reads": reads, "dones": dones, "tails": tails, **S.outputs(host)})
+    return out
+
+
+@pytest.mark.parametrize("most", [0, 3])
+def test_whole_packets_give_what_records_give(map_stream, fuzzy_stream, most):
+    for log in (map_stream, fuzzy_stream):
+        records, packet = both_serves(log, most)
+        assert packet["tails"] == [b"status %d" % rec[1] for rec in log if rec[0] == "e"]
+        assert packet["stats"]["writes"] == sum(rec[0] == "w" for rec in log)
+        assert packet == records
+    assert len(packet["reads"]) > 100 and any(packet["reads"])
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_whole_packets_of_generated_streams(seed):
+    records, packet = both_serves(generated_stream(seed), most=seed)
+    assert {"bus-contention", "strobe-floating", "address-not-decoded"} <= {
+        e["what"] for e in packet["events"]}
+    assert packet == records
+
+
+def test_a_cut_record_is_refused_as_record_by_record():
+    host = S.make_host()
+    with pytest.raises(Exception) as cut:
+        host.serve_packet(S.FakeBus(), S.m.CYCLE.pack(S.m.CYCLE_WRITE, 0x80, 0x303, 10) + b"\x01")
+    assert host.stats()["writes"] == 1 and type(cut.value).__name__ == "error"

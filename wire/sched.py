@@ -2,6 +2,10 @@
 
 Every chip in a process is given the process's `Scheduler`; it never reads a wall clock.
 Events fire in (time, insertion order), so equal inputs give equal runs.
+
+`heap` is the pending queue itself, read-only for a host's hot loop: `heap[0][0]` is a lower
+bound of the next event's time (the head may be a cancelled event), so while it is above a
+cycle's time `run_until` would fire nothing and the host may set `now` itself.
 """
 from __future__ import annotations
 
@@ -20,6 +24,7 @@ class Scheduler:
     def __init__(self, start_ns: int = 0):
         self.now = start_ns
         self._queue: list[tuple[int, int, object]] = []
+        self.heap = self._queue                 # the same list: see the module docstring
         self._seq = itertools.count()
         self._cancelled: set[int] = set()
 

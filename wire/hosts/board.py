@@ -71,8 +71,11 @@ def serve_bus_packet(host, bus: Channel, pkt: bytes, ack_writes: bool = False) -
 
 
 def serve_bus_quantum(host, bus: Channel) -> bytes:
-    """Apply the controller's cycles for one quantum, up to its END record; returns its status."""
+    """Apply the controller's cycles for one quantum, up to its END record; returns its status.
+    A host with `serve_packet(bus, pkt)` (serve_bus_packet's work in one call) serves each
+    packet whole."""
+    serve = getattr(host, "serve_packet", None) or (lambda b, pkt: serve_bus_packet(host, b, pkt))
     while True:
-        status = serve_bus_packet(host, bus, bus.recv())
+        status = serve(bus, bus.recv())
         if status is not None:
             return status

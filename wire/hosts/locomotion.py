@@ -11,6 +11,7 @@ from wire.hosts.board import BoardHost, serve_bus_quantum
 from wire.progress import NoProgress
 from wire.sched import MS
 
+_WRITE, _READ = m.CYCLE_WRITE, m.CYCLE_READ
 ENCODER_STEP_NS = MS           # the encoders reach the HCTLs at this resolution (the world's ms)
 
 
@@ -53,6 +54,37 @@ class LocomotionHost(BoardHost):
             self.sched.schedule_at(t0 + (i // m.COUNTS.size) * ENCODER_STEP_NS,
                                    lambda l=left, r=right: self.board.set_encoders(l, r))
         self.sched.run_until(t0)
+
+    def serve_packet(self, bus: Channel, pkt: bytes) -> bytes | None:
+        """`serve_bus_packet(self, bus, pkt)` in one call: the same cycles at the same times, the
+        Scheduler run only when its next event is due by a cycle's time (else `now` is set to the
+        cycle's time, as `run_until` would leave it); returns the bytes after END, or None."""
+        sched, board = self.sched, self.board
+        heap, io_write, io_read = sched.heap, board.io_write, board.io_read
+        size = m.CYCLE.size
+        whole = len(pkt) - len(pkt) % size
+        writes = reads = 0
+        try:
+            for kind, value, address, t in m.CYCLE.iter_unpack(memoryview(pkt)[:whole]):
+                if heap and heap[0][0] <= t:
+                    sched.run_until(t)
+                elif t > sched.now:
+                    sched.now = t
+                if kind == _WRITE:
+                    writes += 1
+                    io_write(address, value)
+                elif kind == _READ:
+                    reads += 1
+                    bus.send(bytes((io_read(address) & 0xFF,)))
+                else:
+                    self.end_quantum(t)
+                    return pkt[(writes + reads + 1) * size:]
+        finally:
+            self.writes += writes
+            self.reads += reads
+        if whole != len(pkt):
+            m.CYCLE.unpack_from(pkt, whole)       # a cut record: the error serve_bus_packet raises
+        return None
 
     def done(self) -> bytes:
         """PWM/SIGN for the world; an unplugged board drives nothing (counted by the bus master)."""

@@ -79,8 +79,17 @@ def test_address_lines_select_the_channel_and_mirror_the_segment():
     board.io_write(0x315, 0)                                    # IN5: unconnected, 0 V
     sched.run_until(2 * MS)
     assert board.adc.channel == 5 and board.io_read(0x310) == 0
-    with pytest.raises(ValueError):
-        board.io_read(0x318)
+
+
+
+def test_an_address_outside_the_segment_floats_and_is_reported():
+    sched, events, board = make()
+    before = board.counts["reads"], board.counts["writes"], board.adc.channel
+    assert board.io_read(0x318) == 0xFF and board.io_read(0x300) == 0xFF
+    board.io_write(0x300, 0x12)
+    assert (board.counts["reads"], board.counts["writes"], board.adc.channel) == before
+    seen = [e for e in events.events if e.get("what") == "address-not-decoded"]
+    assert [e["address"] for e in seen] == [0x318, 0x300, 0x300]
 
 
 def test_eoc_timing_after_a_bus_write():

@@ -31,6 +31,9 @@ def reverse_bits(value: int) -> int:
     return int(f"{value & 0xFF:08b}"[::-1], 2)
 
 
+FLOATING_BUS = 0xFF                 # an address nobody decodes reads the pull-ups
+
+
 class LightBoard:
     """The ADC segment of the ISA bus. `io_read`/`io_write` at sched.now; volts from the world."""
 
@@ -75,15 +78,21 @@ class LightBoard:
         self.adc.set_input(self.right_channel, right_v)
 
     # ---- the bus's side ----------------------------------------------------------------------
-    def _offset(self, address: int) -> int:
+    def _offset(self, address: int) -> int | None:
+        """A0-A2 for an address in the board's segment; None (reported) for one it does not decode
+        (the run's bus master never sends one; a client of a standalone endpoint may)."""
         if not self.base <= address < self.base + self.size:
-            raise ValueError(f"light board: 0x{address:03X} is outside its segment "
-                             f"0x{self.base:03X}-0x{self.base + self.size - 1:03X}")
+            if self.events is not None:
+                self.events({"kind": "protocol", "wire": "light", "what": "address-not-decoded",
+                             "address": address})
+            return None
         return address & 0x07                  # A0-A2 -> ADD A-C; the ADC sees nothing else
 
     def io_write(self, address: int, value: int) -> None:
         """IOW# with CS#: ADD = A0-A2, ALE+START high for the strobe, then low (value unused)."""
         offset = self._offset(address)
+        if offset is None:
+            return
         self.counts["writes"] += 1
         if self._pulse is not None:            # a new bus cycle: the previous strobe has ended
             self.sched.cancel(self._pulse)
@@ -93,8 +102,10 @@ class LightBoard:
         self._pulse = self.sched.schedule(IOW_PULSE_NS, lambda: self._strobe(0))
 
     def io_read(self, address: int) -> int:
-        """IOR# with CS#: OE pulsed; the byte on D0-D7 as the bus sees it (reversed lines)."""
-        self._offset(address)
+        """IOR# with CS#: OE pulsed; the byte on D0-D7 as the bus sees it (reversed lines).
+        An address outside the board floats: 0xFF."""
+        if self._offset(address) is None:
+            return FLOATING_BUS
         self.counts["reads"] += 1
         self.adc.set_oe(1)
         self._pin("OE", 1)
@@ -105,7 +116,8 @@ class LightBoard:
 
     def peek(self, address: int) -> int:
         """What a read would return now, without pulsing OE or counting."""
-        self._offset(address)
+        if not self.base <= address < self.base + self.size:
+            return FLOATING_BUS
         return self._bus_byte(self.adc.latch)
 
     def _bus_byte(self, value: int | None) -> int:

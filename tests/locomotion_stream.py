@@ -20,7 +20,8 @@ through `serve_bus_packet` record by record (`serve="records"`, the reference) o
 `bench PATH N packet` times that path (`records` the reference).
 
 `drive PATH SECONDS quanta` replays the quanta alone (`quanta_only`), `none` nothing: the
-differences of the instruction counts are the writes' and the quanta's.
+differences of the instruction counts are the writes' and the quanta's; a fifth argument
+`packet` (or `records`) replays the packets instead of the calls.
 """
 from __future__ import annotations
 
@@ -289,7 +290,11 @@ def main(argv: list[str]) -> None:
         log = prefix(load(path), float(argv[2]))
         part = argv[3] if len(argv) > 3 else "all"
         stream = {"all": log, "quanta": quanta_only(log), "none": []}[part]
-        drive(make_host(), stream)
+        serve = argv[4] if len(argv) > 4 else "calls"
+        if serve == "calls":
+            drive(make_host(), stream)
+        else:
+            drive_packets(make_host(), packets(stream), serve)
     elif what == "digest":
         import hashlib
         out = replay(load(path))

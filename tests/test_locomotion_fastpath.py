@@ -7,6 +7,7 @@ give the same reads, the same PWM/SIGN after every quantum, the same events (bus
 per Read_Register among them), stats, and chip and PPI state.
 """
 import random
+from functools import partial
 
 import pytest
 
@@ -95,7 +96,11 @@ def listing_write(rng):
     reg = rng.choice([0x00, 0x05, 0x07, 0x08, 0x09, 0x0C, 0x0D, 0x0E, 0x0F, 0x13, 0x17, 0x20,
                       0x22, 0x23, 0x24, 0x26, 0x27, 0x28, 0x29, 0x3C, rng.randrange(64)])
     value = rng.choice([0x00, 0x01, 0x02, 0x03, 0x08, 0x0B, 0x0D, 0xFF, rng.randrange(256)])
-    left = rng.random() < 0.5
+    return write_cycles(rng.random() < 0.5, reg, value)
+
+
+def write_cycles(left: bool, reg: int, value: int) -> list[tuple]:
+    """The listing's Write_To_Register: 7 port writes (time 0: the caller places them)."""
     ad, ale, cs, up = (0x302, 0xFD, 0xFA, 0xFE) if left else (0x301, 0xDF, 0xAF, 0xEF)
     return [("w", 0x303, 0x80, 0), ("w", ad, reg, 0), ("w", 0x300, ale, 0), ("w", 0x300, cs, 0),
             ("w", ad, value, 0), ("w", 0x300, up, 0), ("w", 0x300, 0xFF, 0)]
@@ -175,3 +180,80 @@ def test_a_cut_record_is_refused_as_record_by_record():
     with pytest.raises(Exception) as cut:
         host.serve_packet(S.FakeBus(), S.m.CYCLE.pack(S.m.CYCLE_WRITE, 0x80, 0x303, 10) + b"\x01")
     assert host.stats()["writes"] == 1 and type(cut.value).__name__ == "error"
+
+
+def sample_on_mark_stream(seed: int = 1) -> list[tuple]:
+    """Both HCTLs in position control with samples exactly on the encoders' ms marks: first every
+    400 us (a sample scheduled within its quantum, after the counts: it sees the new count), then
+    every 4 ms (scheduled in the quantum before, or at its first instant: it sees the old one)."""
+    rng, counts = random.Random(seed), [0, 0]
+    writes = {100_000: (0x0F, 0x3B),        # the sample at 1.04 ms schedules the next at 2.0 ms
+              300_000: (0x05, 0x03),        # position control
+              1_500_000: (0x0F, 0x18),      # 400 us from the 2.0 ms sample on
+              19_900_000: (0x0F, 0xF9)}     # 4 ms from the 20.0 ms sample on
+    log = []
+    for q in range(10):
+        t0 = q * 5_000_000
+        payload = b""
+        for _ in range(6):
+            counts = [rng.randint(-3, 3) for _ in counts]      # small: the filter stays unclamped
+            payload += S.COUNTS.pack(*counts)
+        log.append(("b", t0, payload))
+        for t, (reg, value) in writes.items():
+            if t0 <= t < t0 + 5_000_000:
+                for side in (True, False):
+                    for cycle in write_cycles(side, reg, value):
+                        t += 7_000
+                        log.append(cycle[:3] + (t,))
+        log += [("e", t0 + 5_000_000), ("d",)]
+    return log
+
+
+class ShiftedRig(S.Rig):
+    """The encoder counts `shift` ns off their marks: a wrong order at every tie."""
+    shift = 0
+
+    def begin(self, t0, payload):
+        self.sched.run_until(t0)
+        step = S.COUNTS.size
+        for i in range(0, len(payload) - step, step):
+            self.sched.schedule_at(t0 + (i // step) * S.MS + self.shift,
+                                   partial(self.board.set_encoders, *S.COUNTS.unpack_from(payload, i)))
+        self.sched.run_until(t0)
+
+
+def motor_trace(rig) -> list:
+    """Every PWM/SIGN change with its time, as the motors see them."""
+    trace = []
+    rig.board.on_motor = lambda side, duty, sign: trace.append((rig.sched.now, side, duty, sign))
+    return trace
+
+
+def rig_outputs(rig, log):
+    trace = motor_trace(rig)
+    reads, dones = S.drive(rig, log)
+    dones = [S.m.MOTORS.pack(*d["left"], *d["right"]) if isinstance(d, dict) else d for d in dones]
+    out = S.outputs(rig)
+    return {"reads": reads, "dones": dones, "events": out["events"], "hctl": out["hctl"],
+            "ppi": out["ppi"], "board": {k: out["stats"][k] for k in ("io_writes", "io_reads")},
+            "motors": trace}
+
+
+@pytest.mark.parametrize("serve", ["calls", "packet"])
+def test_encoder_marks_keep_the_place_of_scheduled_counts(serve):
+    log = sample_on_mark_stream()
+    ref = rig_outputs(S.Rig(), log)
+    host = S.make_host()
+    if serve == "calls":
+        got = rig_outputs(host, log)
+    else:
+        trace = motor_trace(host)
+        reads, dones, _ = S.drive_packets(host, S.packets(log), "packet")
+        out = S.outputs(host)
+        got = {"reads": reads, "dones": dones, "events": out["events"], "hctl": out["hctl"],
+               "ppi": out["ppi"], "board": {k: out["stats"][k] for k in ("io_writes", "io_reads")},
+               "motors": trace}
+    assert got == ref and len(set(ref["dones"])) > 5 and len(ref["motors"]) > 50
+    for shift in (-1, 1):         # counts before / after every sample on a mark: both are wrong
+        ShiftedRig.shift = shift
+        assert rig_outputs(ShiftedRig(), log)["motors"] != ref["motors"]

@@ -10,7 +10,6 @@ cycle's time `run_until` would fire nothing and the host may set `now` itself.
 from __future__ import annotations
 
 import heapq
-import itertools
 
 NS = 1
 US = 1_000
@@ -25,7 +24,7 @@ class Scheduler:
         self.now = start_ns
         self._queue: list[tuple[int, int, object]] = []
         self.heap = self._queue                 # the same list: see the module docstring
-        self._seq = itertools.count()
+        self._seq = 0                           # the next event's insertion number
         self._cancelled: set[int] = set()
 
     def schedule(self, delay_ns: int, callback) -> int:
@@ -33,7 +32,8 @@ class Scheduler:
         return self.schedule_at(self.now + max(0, int(delay_ns)), callback)
 
     def schedule_at(self, t_ns: int, callback) -> int:
-        seq = next(self._seq)
+        seq = self._seq
+        self._seq = seq + 1
         heapq.heappush(self._queue, (max(int(t_ns), self.now), seq, callback))
         return seq
 
@@ -46,6 +46,26 @@ class Scheduler:
         while self._queue and self._queue[0][1] in self._cancelled:
             self._cancelled.discard(heapq.heappop(self._queue)[1])
         return self._queue[0][0] if self._queue else None
+
+    @property
+    def next_seq(self) -> int:
+        """The insertion number the next scheduled event will get."""
+        return self._seq
+
+    def run_before(self, t_ns: int, seq: int) -> None:
+        """Fire every event that comes before (t_ns, seq) in (time, insertion order), then leave
+        `now` at `t_ns`: a host that keeps events of its own outside the queue, each with the
+        place (time, `next_seq` when it was made) it would have had, fires them in that place."""
+        queue = self._queue
+        while True:
+            nxt = self.next_time()
+            if nxt is None or nxt > t_ns or (nxt == t_ns and queue[0][1] >= seq):
+                break
+            when, _, callback = heapq.heappop(queue)
+            self.now = when
+            callback()
+        if t_ns > self.now:
+            self.now = t_ns
 
     def run_until(self, t_ns: int) -> None:
         """Fire every event due at or before `t_ns`, then leave `now` at `t_ns`."""

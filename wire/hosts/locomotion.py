@@ -13,6 +13,7 @@ from wire.sched import MS
 
 _WRITE, _READ = m.CYCLE_WRITE, m.CYCLE_READ
 ENCODER_STEP_NS = MS           # the encoders reach the HCTLs at this resolution (the world's ms)
+NEVER = 1 << 62                # no encoder mark pending
 
 
 class LocomotionHost(BoardHost):
@@ -28,6 +29,8 @@ class LocomotionHost(BoardHost):
             for lf in self.faults.live.get(wire, ()):
                 self._schedule_stuck(lf, ppi, port)
         self.board.on_line_fault = self._line_fault_fired
+        self._marks: list[tuple[int, int, int, int]] = []  # (t, seq, left, right), latest first
+        self._mark_t = NEVER                               # the next mark's time; see `begin`
 
     def _make_board(self):
         from emulators.boards.locomotion import LocomotionBoard
@@ -47,13 +50,47 @@ class LocomotionHost(BoardHost):
 
     def begin(self, t0: int, payload: bytes) -> None:
         """The world has already stepped this quantum: its counts at t0, t0 + 1 ms, ... reach the
-        encoder inputs at those times, so the HCTLs' 4.096 ms samples see the wheels exactly."""
+        encoder inputs at those times, so the HCTLs' 4.096 ms samples see the wheels exactly.
+
+        The counts are not Scheduler events: the first is due at once, the others are kept as
+        marks (time, counts) and applied by `_encoders_to` in the place the events would have
+        had: after every event due before the mark, and at the mark's own time after the events
+        scheduled before this call (a sample scheduled last quantum), before those scheduled
+        since (a sample scheduled in this quantum)."""
+        self._encoders_to(t0)
         self.sched.run_until(t0)
-        for i in range(0, len(payload) - m.COUNTS.size, m.COUNTS.size):
-            left, right = m.COUNTS.unpack_from(payload, i)
-            self.sched.schedule_at(t0 + (i // m.COUNTS.size) * ENCODER_STEP_NS,
-                                   lambda l=left, r=right: self.board.set_encoders(l, r))
-        self.sched.run_until(t0)
+        size, seq = m.COUNTS.size, self.sched.next_seq
+        marks = [(t0 + (i // size) * ENCODER_STEP_NS, seq, *m.COUNTS.unpack_from(payload, i))
+                 for i in range(0, len(payload) - size, size)]
+        if marks:
+            self.board.set_encoders(marks[0][2], marks[0][3])
+        # the rest, latest first (popped from the end); marks of a quantum shorter than its
+        # counts are still pending and keep their earlier place
+        self._marks = sorted(self._marks + marks[1:], reverse=True) if self._marks else marks[:0:-1]
+        self._mark_t = self._marks[-1][0] if self._marks else NEVER
+
+    def _encoders_to(self, t: int) -> None:
+        """Every mark due at or before `t`, each after the events that come before it."""
+        marks, sched, set_encoders = self._marks, self.sched, self.board.set_encoders
+        while self._mark_t <= t:
+            mark_t, seq, left, right = marks.pop()
+            sched.run_before(mark_t, seq)
+            set_encoders(left, right)
+            self._mark_t = marks[-1][0] if marks else NEVER
+
+    def cycle_write(self, address: int, value: int, t: int) -> None:
+        if t >= self._mark_t:
+            self._encoders_to(t)
+        super().cycle_write(address, value, t)
+
+    def cycle_read(self, address: int, t: int) -> int:
+        if t >= self._mark_t:
+            self._encoders_to(t)
+        return super().cycle_read(address, t)
+
+    def end_quantum(self, t1: int, status=None) -> None:
+        self._encoders_to(t1)
+        self.sched.run_until(t1)
 
     def serve_packet(self, bus: Channel, pkt: bytes) -> bytes | None:
         """`serve_bus_packet(self, bus, pkt)` in one call: the same cycles at the same times, the
@@ -64,9 +101,14 @@ class LocomotionHost(BoardHost):
         size = m.CYCLE.size
         whole = len(pkt) - len(pkt) % size
         writes = reads = 0
+        mark_t = self._mark_t
         try:
             for kind, value, address, t in m.CYCLE.iter_unpack(memoryview(pkt)[:whole]):
-                if heap and heap[0][0] <= t:
+                if t >= mark_t:
+                    self._encoders_to(t)
+                    mark_t = self._mark_t
+                    sched.run_until(t)
+                elif heap and heap[0][0] <= t:
                     sched.run_until(t)
                 elif t > sched.now:
                     sched.now = t

@@ -79,3 +79,29 @@ def test_the_fast_model_keeps_no_face_pair_table():
     assert SonarAcoustics(load_room("thesis-fig81"), cfg, 1)._facing[0].shape == (6, 6)  # few: dense
     pos, neg = ReferenceAcoustics(room, cfg, 1)._facing
     assert pos.shape == (400, 400)
+
+
+def corridor_toml(length_m: float = 96.0) -> str:
+    """A 3 m wide corridor, boxes along both sides every 3 m and posts between: a room longer
+    than a ping's reach, so each ping is computed over only the faces near the robot."""
+    out = ['name = "corridor"', "[robot]", "start = [1.5, 1.5, 0.0]", "[[wall]]",
+           f"points = [[0, 0], [{length_m}, 0], [{length_m}, 3], [0, 3]]", "closed = true",
+           'material = "rough"']
+    for i, x in enumerate(range(3, int(length_m) - 2, 3)):
+        y = 0.4 if i % 2 else 2.6
+        mat = ("smooth", "rough", "absorbent")[i % 3]
+        out += ["[[obstacle]]", 'shape = "box"', f"centre = [{x}, {y}]", "size = [0.6, 0.4]",
+                f"angle = {(i * 29) % 90}", f'material = "{mat}"']
+        if i % 5 == 0:
+            out += ["[[obstacle]]", 'shape = "circle"', f"centre = [{x + 1.5}, {3 - y}]", "radius = 0.1"]
+    return "\n".join(out) + "\n"
+
+
+def test_long_corridor_ping_for_ping_over_the_faces_within_reach():
+    room = load_text(corridor_toml())
+    fast = SonarAcoustics(room, make_config(None), 1)
+    sensors = random_pings(room, 1)[0]
+    with fast._local(sensors):
+        local = len(fast.a)
+    assert local < len(room.segments()) / 2                 # most of the corridor is out of reach
+    assert compare(room, pings=12, by_kind=False) > 12

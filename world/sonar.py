@@ -52,6 +52,7 @@ board's 100 ms per group outlasts a 35 ft echo), air absorption apart from M(r).
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import zlib
 
@@ -604,6 +605,7 @@ NEED_STEP_M = 0.01            # grid of the level-bound table
 IMAGE_TOL = 1e-4              # slack on the face parameters of the corner pre-test
 # up to this many faces a kind runs the reference's dense arrays (cheaper there; measured with
 # process CPU time on generated halls of 4-40 faces: the crossovers lie between these and 2x them)
+LOCAL_MIN_FACES = 64          # rooms with more faces are cut to those within reach of each ping
 DENSE_MAX = {"_plane": 100, "_corner": 16, "_wall_cylinders": 24, "_diffuse": 60,
              "_wall_wall_cylinders": 6, "_edges": 16, "blocked": 24}
 
@@ -629,6 +631,9 @@ class SonarAcoustics(ReferenceAcoustics):
         self._lo = np.minimum(self.a, self.b) - BOX_TOL_M
         self._hi = np.maximum(self.a, self.b) + BOX_TOL_M
         self._reached: dict = {}
+        self._room = {name: getattr(self, name) for name in
+                      ("a", "b", "e", "n", "refl", "rough", "verts", "_lo", "_hi", "_len2")}
+        self._room_facing = self._facing
 
     def _faces_facing(self):
         if self._dense("_corner"):
@@ -997,8 +1002,41 @@ class SonarAcoustics(ReferenceAcoustics):
         return p0[idx] + tmin[idx, None] * d[idx], wi[idx]
 
     def echoes(self, sensors: list[tuple[int, float, float, float]]) -> list[list[int]]:
-        """The reference's ping, with the occlusion of every kept candidate's legs tested in one
-        batch (the same legs, the same per-leg answers)."""
+        """The reference's ping over the faces within reach (`_local`), with the occlusion of every
+        kept candidate's legs tested in one batch (the same legs, the same per-leg answers)."""
+        self._reached.clear()
+        if len(self.a) < LOCAL_MIN_FACES or self._need_tab[-1] < 100.0:
+            return self._ping(sensors)
+        with self._local(sensors):
+            return self._ping(sensors)
+
+    @contextlib.contextmanager
+    def _local(self, sensors):
+        """The room cut to the faces and vertices within 2 x 35 ft of a fired transducer for one
+        ping: a kept path is at most 2 x 35 ft long (M is out of reach beyond), so every face it
+        meets, every face that could block one of its legs and every face a beam ray can first
+        hit lies that close. Indices keep the room's order, so ties and path orders are kept."""
+        pos = np.array([[s[1], s[2]] for s in sensors], dtype=float).reshape(-1, 2)
+        ap = self._room["a"][None] - pos[:, None, :]
+        e = self._room["e"][None]
+        t = np.clip(-(ap * e).sum(-1) / self._room["_len2"][None], 0.0, 1.0)
+        near = ap + t[..., None] * e
+        reach = 2 * MAX_RANGE_M + 1.0
+        faces = np.nonzero((np.hypot(near[..., 0], near[..., 1]) <= reach).any(axis=0))[0]
+        vd = self._room["verts"][None] - pos[:, None, :]
+        verts = (np.hypot(vd[..., 0], vd[..., 1]) <= reach).any(axis=0)
+        for name, full in self._room.items():
+            setattr(self, name, full[verts] if name == "verts" else full[faces])
+        self._facing = super()._faces_facing() if self._dense("_corner") else None
+        try:
+            yield
+        finally:
+            for name, full in self._room.items():
+                setattr(self, name, full)
+            self._facing = self._room_facing
+            self._reached.clear()
+
+    def _ping(self, sensors) -> list[list[int]]:
         n = len(sensors)
         if n == 0:
             return []

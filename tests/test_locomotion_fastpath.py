@@ -217,8 +217,9 @@ class ShiftedRig(S.Rig):
         self.sched.run_until(t0)
         step = S.COUNTS.size
         for i in range(0, len(payload) - step, step):
+            counts = S.COUNTS.unpack_from(payload, i)
             self.sched.schedule_at(t0 + (i // step) * S.MS + self.shift,
-                                   partial(self.board.set_encoders, *S.COUNTS.unpack_from(payload, i)))
+                                   partial(self.board.set_encoders, *counts))
         self.sched.run_until(t0)
 
 

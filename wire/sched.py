@@ -1,7 +1,8 @@
 """Virtual time inside one process: an integer-nanosecond clock and a one-shot event queue.
 
 Every chip in a process is given the process's `Scheduler`; it never reads a wall clock.
-Events fire in (time, insertion order), so equal inputs give equal runs.
+Events fire in (time, insertion order), so equal inputs give equal runs. A cancelled event
+stays in the queue and is dropped when it comes up (its handle is its insertion number).
 
 `heap` is the pending queue itself, read-only for a host's hot loop: `heap[0][0]` is a lower
 bound of the next event's time (the head may be a cancelled event), so while it is above a
@@ -9,7 +10,7 @@ cycle's time `run_until` would fire nothing and the host may set `now` itself.
 """
 from __future__ import annotations
 
-import heapq
+from heapq import heappop, heappush
 
 NS = 1
 US = 1_000
@@ -29,23 +30,31 @@ class Scheduler:
 
     def schedule(self, delay_ns: int, callback) -> int:
         """Call `callback()` `delay_ns` from now; returns a handle for `cancel`."""
-        return self.schedule_at(self.now + max(0, int(delay_ns)), callback)
+        if type(delay_ns) is not int:
+            delay_ns = int(delay_ns)
+        return self.schedule_at(self.now + delay_ns if delay_ns > 0 else self.now, callback)
 
     def schedule_at(self, t_ns: int, callback) -> int:
+        """Call `callback()` at `t_ns` (now, if that has passed); returns a handle for `cancel`."""
+        if type(t_ns) is not int:
+            t_ns = int(t_ns)
         seq = self._seq
         self._seq = seq + 1
-        heapq.heappush(self._queue, (max(int(t_ns), self.now), seq, callback))
+        now = self.now
+        heappush(self._queue, (t_ns if t_ns > now else now, seq, callback))
         return seq
 
     def cancel(self, handle: int | None) -> None:
+        """The event stays queued and is dropped when it comes up."""
         if handle is not None:
             self._cancelled.add(handle)
 
     def next_time(self) -> int | None:
         """Time of the next pending event, or None."""
-        while self._queue and self._queue[0][1] in self._cancelled:
-            self._cancelled.discard(heapq.heappop(self._queue)[1])
-        return self._queue[0][0] if self._queue else None
+        queue, cancelled = self._queue, self._cancelled
+        while queue and queue[0][1] in cancelled:
+            cancelled.discard(heappop(queue)[1])
+        return queue[0][0] if queue else None
 
     @property
     def next_seq(self) -> int:
@@ -56,12 +65,15 @@ class Scheduler:
         """Fire every event that comes before (t_ns, seq) in (time, insertion order), then leave
         `now` at `t_ns`: a host that keeps events of its own outside the queue, each with the
         place (time, `next_seq` when it was made) it would have had, fires them in that place."""
-        queue = self._queue
-        while True:
-            nxt = self.next_time()
-            if nxt is None or nxt > t_ns or (nxt == t_ns and queue[0][1] >= seq):
+        queue, cancelled = self._queue, self._cancelled
+        while queue:
+            head = queue[0]
+            if head[0] > t_ns or (head[0] == t_ns and head[1] >= seq):
                 break
-            when, _, callback = heapq.heappop(queue)
+            when, handle, callback = heappop(queue)
+            if cancelled and handle in cancelled:
+                cancelled.discard(handle)
+                continue
             self.now = when
             callback()
         if t_ns > self.now:
@@ -69,12 +81,15 @@ class Scheduler:
 
     def run_until(self, t_ns: int) -> None:
         """Fire every event due at or before `t_ns`, then leave `now` at `t_ns`."""
-        while True:
-            nxt = self.next_time()
-            if nxt is None or nxt > t_ns:
-                break
-            when, seq, callback = heapq.heappop(self._queue)
-            self.now = when
-            callback()
+        queue = self._queue
+        if queue and queue[0][0] <= t_ns:
+            cancelled = self._cancelled
+            while queue and queue[0][0] <= t_ns:
+                when, handle, callback = heappop(queue)
+                if cancelled and handle in cancelled:
+                    cancelled.discard(handle)
+                    continue
+                self.now = when
+                callback()
         if t_ns > self.now:
             self.now = t_ns

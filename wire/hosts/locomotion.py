@@ -70,13 +70,22 @@ class LocomotionHost(BoardHost):
         self._mark_t = self._marks[-1][0] if self._marks else NEVER
 
     def _encoders_to(self, t: int) -> None:
-        """Every mark due at or before `t`, each after the events that come before it."""
-        marks, sched, set_encoders = self._marks, self.sched, self.board.set_encoders
+        """Every mark due at or before `t`, each after the events that come before it. Counts
+        are absolute, so of marks with no event between them only the last is given."""
+        marks, sched, heap = self._marks, self.sched, self.sched.heap
+        counts = None
         while self._mark_t <= t:
             mark_t, seq, left, right = marks.pop()
-            sched.run_before(mark_t, seq)
-            set_encoders(left, right)
+            if heap and (heap[0][0] < mark_t or heap[0][0] == mark_t and heap[0][1] < seq):
+                if counts is not None:
+                    self.board.set_encoders(*counts)
+                sched.run_before(mark_t, seq)
+            elif mark_t > sched.now:
+                sched.now = mark_t
+            counts = left, right
             self._mark_t = marks[-1][0] if marks else NEVER
+        if counts is not None:
+            self.board.set_encoders(*counts)
 
     def cycle_write(self, address: int, value: int, t: int) -> None:
         if t >= self._mark_t:

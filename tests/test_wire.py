@@ -132,3 +132,31 @@ def test_fast_asc_lines_match_python_cans_own(tmp_path):
         w.on_message_received(cycle_message(*c))
     w.stop()
     assert fast.read_text() == slow.read_text()
+
+
+def test_a_write_burst_gives_the_bus_what_the_writes_one_by_one_give(tmp_path):
+    """Write_To_Register's seven cycles in one call: same records on the board's channel, same
+    counts and same bus.asc lines as seven `write`s."""
+    from wire.busmaster import RemoteBoard
+    from wire.channel import Channel
+    from wire.trace import BusTrace
+    cycles = [(0x303, 0x80, 1000), (0x300, 0xFD, 2000), (0x302, 0x20, 3000), (0x300, 0xFF, 4000),
+              (0x302, 0x55, 5000), (0x300, 0xF7, 6000), (0x300, 0xFF, 7000)]
+    got = []
+    for burst in (False, True):
+        a, b = Channel.pair("t")
+        trace = BusTrace(tmp_path / f"bus{burst}.asc")
+        bus = BusMaster({"locomotion-board": RemoteBoard(a)}, trace)
+        if burst:
+            bus.write_burst(cycles)
+        else:
+            for address, value, t in cycles:
+                bus.write(address, value, t)
+        bus.end_quantum(8000, {"behaviour": "x"})
+        trace.close()
+        got.append((b.recv(), bus.writes, dict(bus.writes_by_address),
+                    (tmp_path / f"bus{burst}.asc").read_text()))
+        a.close()
+        b.close()
+    assert got[0] == got[1]
+    assert got[0][1] == 7 and got[0][0].endswith(b'{"behaviour":"x"}')

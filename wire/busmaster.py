@@ -57,6 +57,23 @@ class BusMaster:
         self.writes_by_address[address] = self.writes_by_address.get(address, 0) + 1
         self.trace.cycle(t, address, value, False)
 
+    def write_burst(self, cycles: list[tuple[int, int, int]]) -> None:
+        """`write` for each (address, value, t) in order. Without faults on the bus, a burst to
+        one board goes to it in one call when it takes bursts (a RemoteBoard packs them at once)."""
+        decode = self.decode
+        target = decode.get(cycles[0][0])
+        burst = getattr(target, "cycle_write_burst", None)
+        if self.faults is not None or burst is None or any(decode.get(a) is not target for a, _, _ in cycles):
+            for address, value, t in cycles:
+                self.write(address, value, t)
+            return
+        burst(cycles)
+        by_address = self.writes_by_address
+        for address, _, _ in cycles:
+            by_address[address] = by_address.get(address, 0) + 1
+        self.writes += len(cycles)
+        self.trace.writes(cycles)
+
     def end_quantum(self, t1: int, status: dict | None = None) -> None:
         for target in self.targets:
             target.end_quantum(t1, status)
@@ -93,6 +110,15 @@ class RemoteBoard:
             self._send()
             self.ch.recv()
         elif len(self.buf) >= self.FLUSH_AT:
+            self._send()
+
+    def cycle_write_burst(self, cycles: list[tuple[int, int, int]]) -> None:
+        if not self.posted:
+            for address, value, t in cycles:
+                self.cycle_write(address, value, t)
+            return
+        self.buf += m.pack_writes(cycles)
+        if len(self.buf) >= self.FLUSH_AT:
             self._send()
 
     def cycle_read(self, address: int, t: int) -> int:

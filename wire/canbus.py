@@ -7,7 +7,7 @@ interface plugin (entry point `robotbus`), so python-can's own tools attach to a
     python -m can.logger -i robotbus -c runs/<run>/bus.sock
     python -m can.viewer -i robotbus -c runs/<run>/bus.sock
 
-Messages map as `wire.trace` documents (id = I/O address, is_rx = read). The monitor is passive:
+Messages map as `wire.buslog` documents (id = I/O address, is_rx = read). The monitor is passive:
 `send()` refuses. No client can harm the run:
   * at most MAX_CLIENTS (16) monitors at once; one more is sent the notice b"!busy: ..." and closed
     at once (so a thousand connections cost the controller no descriptors);
@@ -35,7 +35,7 @@ import can
 
 from wire import messages as m
 from wire.channel import Listener
-from wire.trace import cycle_message
+from wire.buslog import cycle_message
 
 MAX_CLIENTS = 16
 STUCK_PUBLISHES = 2000             # flushes (about one per 5 ms quantum: 10 s of virtual time)

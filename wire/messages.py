@@ -98,5 +98,17 @@ def split_sonar_done(payload: bytes) -> tuple[int | None, list[tuple[int, int, i
     return (None if nxt < 0 else nxt), unpack_frames(payload[NEXT.size:])
 
 
+_WRITES: dict[int, struct.Struct] = {}
+
+
+def pack_writes(cycles) -> bytes:
+    """W records for (address, value, t) cycles, one struct call per burst length."""
+    n = len(cycles)
+    fmt = _WRITES.get(n)
+    if fmt is None:
+        fmt = _WRITES[n] = struct.Struct("<" + "BBHq" * n)
+    return fmt.pack(*[x for address, value, t in cycles for x in (CYCLE_WRITE, value, address, t)])
+
+
 def end_quantum(t1: int, status: bytes = b"") -> bytes:
     return CYCLE.pack(CYCLE_END, 0, 0, t1) + status

@@ -1,66 +1,27 @@
-"""Run traces: the ISA bus as python-can messages, the sonar line log, digests.
+"""Run traces: the ISA bus trace (python-can writers in wire/buslog.py), the sonar line log, digests.
 
-Bus cycle <-> python-can Message (README "Attaching a python-can tool"):
-  arbitration_id = I/O address (11-bit standard id), data = [value], dlc = 1,
-  is_rx = True for a read (the controller receives the byte), False for a write,
-  timestamp = virtual seconds since power-on, channel = 0.
+python-can is imported only when a bus trace file or a monitor is wanted (start-up of a process
+with TRACE=0, and of the launcher, which only hashes the files).
 """
 from __future__ import annotations
 
 import hashlib
 from pathlib import Path
 
-import can
-from can.io.asc import ASCWriter
 
-EPOCH_TEXT = "Sat Jan 01 00:00:00.000 2000"   # fixed header date: traces must not carry wall time
-
-
-def cycle_message(t_ns: int, address: int, value: int, is_read: bool) -> can.Message:
-    return can.Message(timestamp=t_ns / 1e9, arbitration_id=address, is_extended_id=False,
-                       data=bytes((value,)), is_rx=is_read, channel=0)
-
-
-class VirtualTimeASCWriter(ASCWriter):
-    """python-can's ASC writer with a fixed header date and absolute virtual timestamps.
-
-    `log_cycles` writes the same line python-can's `on_message_received` would for a one-byte
-    standard frame on channel 0 (a test holds the two side by side), without building a
-    `can.Message` per cycle: the bus runs thousands of cycles per virtual second.
-    """
-
-    def _format_header_datetime(self, dt) -> str:
-        return EPOCH_TEXT
-
-    def __init__(self, file, channel: int = 0, **kwargs):
-        super().__init__(file, channel=channel, **kwargs)
-        self.log_event("timestamps: virtual seconds since power-on", timestamp=0.0)
-        # Everything after the timestamp depends on (address, value, direction) alone, and a run
-        # uses a few hundred of them: each is formatted once. (~2x cheaper per line.)
-        self._tails: dict[tuple[int, int, bool], str] = {}
-
-    def log_cycles(self, cycles) -> None:
-        tail = self._tails.get
-        self.file.write("".join(["% 9.6f%s" % (t / 1e9, tail((a, v, r)) or self._tail(a, v, r))
-                                 for t, a, v, r in cycles]))
-
-    def _tail(self, address: int, value: int, is_read: bool) -> str:
-        text = f" 1  {address:<15X} {'Rx' if is_read else 'Tx':<4} d 1 {value:02X}\n"
-        self._tails[(address, value, is_read)] = text
-        return text
-
-
-def open_bus_writer(path: Path):
-    """A python-can writer for the run's bus trace, chosen by the file's extension."""
-    if path.suffix == ".asc":
-        return VirtualTimeASCWriter(str(path))
-    return can.Logger(str(path))
+def __getattr__(name: str):
+    if name in ("VirtualTimeASCWriter", "cycle_message", "open_bus_writer", "EPOCH_TEXT"):
+        from wire import buslog
+        return getattr(buslog, name)
+    raise AttributeError(f"module 'wire.trace' has no attribute {name!r}")
 
 
 class BusTrace:
     """Buffers cycles (cheap tuples on the hot path) and writes them as python-can messages."""
 
     def __init__(self, path: Path | None):
+        if path:
+            from wire.buslog import open_bus_writer
         self.writer = open_bus_writer(path) if path else None
         self.pending: list[tuple[int, int, int, bool]] = []
         self.listeners: list = []      # callables taking the quantum's cycle tuples (live monitors)
@@ -69,14 +30,20 @@ class BusTrace:
         if self.writer is not None or self.listeners:
             self.pending.append((t_ns, address, value, is_read))
 
+    def writes(self, cycles: list[tuple[int, int, int]]) -> None:
+        """`cycle(t, address, value, False)` for each (address, value, t) of a burst."""
+        if self.writer is not None or self.listeners:
+            self.pending.extend([(t, address, value, False) for address, value, t in cycles])
+
     def flush(self) -> None:
         if not self.pending:
             return
         for listener in self.listeners:
             listener(self.pending)
-        if isinstance(self.writer, VirtualTimeASCWriter):
+        if hasattr(self.writer, "log_cycles"):          # VirtualTimeASCWriter: no Message per cycle
             self.writer.log_cycles(self.pending)
         elif self.writer is not None:
+            from wire.buslog import cycle_message
             for c in self.pending:
                 self.writer.on_message_received(cycle_message(*c))
         self.pending = []

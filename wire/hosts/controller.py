@@ -85,6 +85,17 @@ class ControllerHost:
         else:
             self.bus.write(port, value, t)
 
+    def outportb_burst(self, cycles: list[tuple[int, int, int]]) -> None:
+        """A run of `outportb(port, value)` at their times (the kernel's Write_To_Register burst,
+        with no tick inside): the same cycles as one by one, handed to the bus in one call."""
+        base = self.com2_base
+        out = [(port & 0x3FF, value & 0xFF, t) for port, value, t in cycles]
+        if any(base <= port < base + 8 for port, _, _ in out):
+            for port, value, t in out:
+                self.outportb(port, value, t)
+        else:
+            self.bus.write_burst(out)
+
     def _rx_char(self, t: int, byte: int, errors) -> None:
         if self.serial_log is not None and errors:
             self.serial_log.write(serial_line(t, byte, "rx " + ",".join(sorted(errors))))

@@ -160,6 +160,15 @@ class LocomotionBoard:
         else:
             write(value & 0xFF)
 
+    def decoded_writers(self) -> dict:
+        """address -> write(value 00H-FFH) for every address this board decodes: `io_write`
+        without its decode and count, for a host that applies a packet of cycles in one loop;
+        it counts them with `count_io_writes` and sends other addresses to `io_write`."""
+        return self._writers
+
+    def count_io_writes(self, n: int) -> None:
+        self._counts["io_writes"] += n
+
     def _decode(self, plat: dict) -> list[tuple[int, int, str]]:
         segs = [(s["base"], s["size"], s["chip"]) for s in plat["isa"]["segments"]
                 if s["board"] == BOARD]

@@ -31,6 +31,10 @@ class LocomotionHost(BoardHost):
         self.board.on_line_fault = self._line_fault_fired
         self._marks: list[tuple[int, int, int, int]] = []  # (t, seq, left, right), latest first
         self._mark_t = NEVER                               # the next mark's time; see `begin`
+        # the chips behind motor_outputs()["left"] and ["right"], the world's two motors
+        chips = {name: self.board.hctl[side]
+                 for side, name in self.board.wiring.motor_names.items()}
+        self._motor_chips = chips["left"], chips["right"]
 
     def _make_board(self):
         from emulators.boards.locomotion import LocomotionBoard
@@ -107,9 +111,10 @@ class LocomotionHost(BoardHost):
         cycle's time, as `run_until` would leave it); returns the bytes after END, or None."""
         sched, board = self.sched, self.board
         heap, io_write, io_read = sched.heap, board.io_write, board.io_read
-        size = m.CYCLE.size
+        writers = board.decoded_writers()
+        size, write_kind, read_kind = m.CYCLE.size, _WRITE, _READ
         whole = len(pkt) - len(pkt) % size
-        writes = reads = 0
+        writes = reads = decoded = 0
         mark_t = self._mark_t
         try:
             for kind, value, address, t in m.CYCLE.iter_unpack(memoryview(pkt)[:whole]):
@@ -121,10 +126,15 @@ class LocomotionHost(BoardHost):
                     sched.run_until(t)
                 elif t > sched.now:
                     sched.now = t
-                if kind == _WRITE:
+                if kind == write_kind:
                     writes += 1
-                    io_write(address, value)
-                elif kind == _READ:
+                    write = writers.get(address)
+                    if write is None:
+                        io_write(address, value)         # not decoded: reported (and counted)
+                    else:
+                        decoded += 1
+                        write(value)
+                elif kind == read_kind:
                     reads += 1
                     bus.send(bytes((io_read(address) & 0xFF,)))
                 else:
@@ -133,16 +143,17 @@ class LocomotionHost(BoardHost):
         finally:
             self.writes += writes
             self.reads += reads
+            board.count_io_writes(decoded)
         if whole != len(pkt):
             m.CYCLE.unpack_from(pkt, whole)       # a cut record: the error serve_bus_packet raises
         return None
 
     def done(self) -> bytes:
         """PWM/SIGN for the world; an unplugged board drives nothing (counted by the bus master)."""
-        out = self.board.motor_outputs()
+        left, right = self._motor_chips
         if self.faults.on("board-locomotion", self.sched.now):
-            return m.MOTORS.pack(0, out["left"][1], 0, out["right"][1])
-        return m.MOTORS.pack(*out["left"], *out["right"])
+            return m.MOTORS.pack(0, left.sign, 0, right.sign)
+        return m.MOTORS.pack(left.pwm_duty, left.sign, right.pwm_duty, right.sign)
 
 
 def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel, progress=NoProgress()) -> None:

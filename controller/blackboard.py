@@ -76,6 +76,7 @@ class Blackboard:
         self.params: dict = {}
         self.clock = None                            # callable() -> ns; set by program.main
         self.events: list[dict] = []
+        self.at_end: list = []                       # outputs drawn when the run ends (plots)
         self._active_behaviour = None
 
     def _collect(self, event: dict) -> None:

@@ -303,6 +303,11 @@ class FakeRobot:
         self.events, self.mission_result, self.active_behaviour = [], None, None
         self.calls = []
         self.t_ns = 0
+        self.at_end = []                                          # the blackboard's deferred plots
+
+    def end_of_run(self):
+        for draw in self.at_end:
+            draw()
 
     # controller.motion's contract
     def Clear_Motor_Flag_Registers(self):
@@ -389,6 +394,8 @@ def test_navigator_waits_for_sonar_then_drives_and_logs(tmp_path):
     assert robot.vel == [8, 8]                                    # target dead ahead, clear room
     log = (tmp_path / "fuzzy" / "decisions.jsonl").read_text().splitlines()
     assert len(log) == 1 and '"method":"CLA"' in log[0]
+    assert not (tmp_path / "fuzzy" / "decision_00000.png").exists()   # drawn when the run ends
+    robot.end_of_run()
     assert (tmp_path / "fuzzy" / "decision_00000.png").exists()
 
 
@@ -400,6 +407,7 @@ def test_navigator_reaches_an_open_target_and_stops(tmp_path):
     assert math.hypot(robot.x - 1.5, robot.y - 1.0) <= nav.TARGET_RADIUS_M + 0.01
     assert robot.vel == [0, 0]
     assert any(e.get("kind") == "target" for e in robot.events)
+    robot.end_of_run()
     assert (tmp_path / "fuzzy" / "decision_final.png").exists()
 
 

@@ -534,12 +534,17 @@ class FuzzyNavigator:
             self.plot(d, f"{n:05d}")
 
     def plot(self, d, label):
+        """A decision's plot, drawn when the run ends (`bb.at_end`): matplotlib inside the task
+        would cost the run ~150 ms of CPU per virtual second. Each Decision is a new object."""
         if not self.out or self.plots >= self.max_plots:
             return
-        from controller import fuzzy_plot        # matplotlib only when plots are wanted
         t = self.now_ns() / 1e9
-        fuzzy_plot.plot_decision(d, os.path.join(self.out, f"decision_{label}.png"),
-                                 title=f"t = {t:.2f} s, decision {label}")
+        path, title = os.path.join(self.out, f"decision_{label}.png"), f"t = {t:.2f} s, decision {label}"
+
+        def draw():
+            from controller import fuzzy_plot    # matplotlib only when plots are wanted
+            fuzzy_plot.plot_decision(d, path, title=title)
+        self.bb.at_end.append(draw)
         self.plots += 1
 
 

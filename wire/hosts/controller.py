@@ -180,6 +180,17 @@ class ControllerHost:
             fh.write("t," + ",".join(f"d{i}" for i in range(9)) + "\n")
             for row in self.packets:
                 fh.write(",".join(str(v) for v in row) + "\n")
+        self._draw_at_end()
+
+    def _draw_at_end(self) -> None:
+        """The program's deferred outputs (the fuzzy navigator's decision plots); a plot that
+        fails is an event, never a lost record."""
+        for draw in self.bb.at_end:
+            try:
+                draw()
+            except Exception as exc:           # noqa: BLE001 -- a plot must not lose the run
+                self.events({"kind": "plot-failed", "what": str(exc)[:200]})
+        self.bb.at_end = []
 
 
 def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg,

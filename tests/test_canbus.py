@@ -13,7 +13,6 @@ from pathlib import Path
 import can
 import pytest
 
-from wire import messages as m
 from wire.canbus import MAX_CLIENTS, STUCK_PUBLISHES, MonitorRefused, MonitorServer, RobotBusMonitor, RunEnded
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -8,13 +8,12 @@ import os
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.test_sim import alive, assert_nothing_left, start_sim, summary
+from tests.test_sim import alive, assert_nothing_left, printed_path, start_sim, summary
 
 NAMES = ("world", "sonar-board", "locomotion-board", "light-board", "controller")
 
@@ -44,6 +43,19 @@ def wait_virtual(out: Path, at_least_s: float, timeout: float = 60) -> None:
     raise AssertionError("the run never got going")
 
 
+def interrupted_run(out: Path, act, *args: str) -> subprocess.Popen:
+    """A wander run that `act(p)` interrupts once it is under way (past the listing's 2 s wait,
+    so the bus is busy); returns the ended launcher."""
+    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=600", f"OUT={out}", *args)
+    try:
+        act(p)
+        p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    return p
+
+
 def events(out: Path) -> list[dict]:
     return [json.loads(line) for line in (out / "events.jsonl").read_text().splitlines()]
 
@@ -52,15 +64,11 @@ def events(out: Path) -> list[dict]:
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL, signal.SIGHUP])
 def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_path):
     out = tmp_path / "run"
-    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=600", f"OUT={out}")
-    try:
+    def kill(_):
         pid = pid_of(out, name)
-        wait_virtual(out, 3.0)               # past the listing's 2 s wait: the bus is busy
+        wait_virtual(out, 3.0)
         os.kill(pid, sig)
-        p.communicate(timeout=90)
-    finally:
-        if p.poll() is None:
-            p.kill()
+    p = interrupted_run(out, kill)
     assert p.returncode == 1
     s = summary(out)
     assert s["outcome"] == "failure" and name in s["reason"], s["reason"]
@@ -80,14 +88,7 @@ def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_pat
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
 def test_a_signal_to_the_launcher_ends_every_process_with_the_record(sig, tmp_path):
     out = tmp_path / "run"
-    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=600", f"OUT={out}")
-    try:
-        wait_virtual(out, 3.0)
-        p.send_signal(sig)
-        p.communicate(timeout=90)
-    finally:
-        if p.poll() is None:
-            p.kill()
+    p = interrupted_run(out, lambda p: (wait_virtual(out, 3.0), p.send_signal(sig)))
     assert p.returncode == 1
     s = summary(out)
     assert s["outcome"] == "failure" and signal.Signals(sig).name in s["reason"]
@@ -143,12 +144,7 @@ def test_a_second_reader_on_the_sonar_line_is_reported_and_the_run_goes_on(tmp_p
     out = tmp_path / "run"
     p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=30", "SPEED=2", f"OUT={out}")
     try:
-        line = None
-        while line is None:
-            text = p.stdout.readline()
-            assert text, p.stderr.read()
-            m = re.match(r"sonar line: (\S+)", text)
-            line = m.group(1) if m else None
+        line = printed_path(p, "sonar line")
         wait_virtual(out, 3.0)
         stolen = steal_a_line_byte(line, pid_of(out, "controller"))
         p.communicate(timeout=180)

@@ -24,6 +24,16 @@ def start_sim(*args):
                             stderr=subprocess.PIPE, text=True)
 
 
+def printed_path(p: subprocess.Popen, label: str) -> str:
+    """The path the launcher prints as `<label>: <path>` (sonar line, sonar monitor)."""
+    while True:
+        text = p.stdout.readline()
+        assert text, p.stderr.read()
+        m = re.match(rf"{label}: (\S+)", text)
+        if m:
+            return m.group(1)
+
+
 def summary(out: Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
@@ -117,12 +127,7 @@ def test_same_seed_same_digests_other_seed_other_path(wander_run, tmp_path):
 def test_sonar_packets_cross_the_monitor_pty(tmp_path):
     p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=4", "SPEED=1", f"OUT={tmp_path}")
     try:
-        monitor = None
-        while monitor is None:
-            line = p.stdout.readline()
-            assert line, p.stderr.read()
-            m = re.match(r"sonar monitor: (\S+)", line)
-            monitor = m.group(1) if m else None
+        monitor = printed_path(p, "sonar monitor")
         with serial.Serial(monitor, 2400, timeout=3) as port:
             data = port.read(120)
     finally:

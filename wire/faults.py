@@ -42,9 +42,13 @@ import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from wire.config import ConfigError
 from wire.sched import S
+
+if TYPE_CHECKING:
+    import numpy as np
 
 LOG_LIMIT = 200                  # events per fault; the count goes on
 TIME_MAX_S = 1e6                 # `start`, `duration` (and any number): UNTIL's bound, virtual seconds

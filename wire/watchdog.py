@@ -61,7 +61,7 @@ class Watchdog:
         parts = []
         for name, slot in self.last.items():
             state = os_state(pids.get(name))
-            what = f"stopped by a signal (SIGSTOP?)" if state == "stopped" else \
+            what = "stopped by a signal (SIGSTOP?)" if state == "stopped" else \
                 state or (f"waiting for {slot['waiting']}" if slot["waiting"] else "running")
             parts.append(f"{name} at {slot['t']:.3f} s {what}")
         stuck = [name for name in self.last if os_state(pids.get(name)) == "stopped"]

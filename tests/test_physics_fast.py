@@ -146,26 +146,3 @@ def test_torch_events_match_torch_on_at_every_millisecond(tmp_path):
     assert got == expected
     assert len(got) == 8                   # the 0.3 ms window at 300.1 ms falls between two looks: never seen
 
-
-@pytest.mark.parametrize("physics", ["fast", "reference"])
-def test_step_counts_is_step_then_encoder_counts_each_millisecond(physics):
-    """The one-call form of a quantum's milliseconds gives what the per-ms calls give: the same
-    counts, poses, torch events and motor state, also where it starts and stops moving."""
-    room = load_room("light")
-    one, many = (World(room, seed=1, physics=physics) for _ in range(2))
-    torches = []
-    for left, right in drive_stream(3, 6.0)[::4]:               # 20 ms quanta
-        for w in (one, many):
-            w.set_motor_inputs(left, right)
-        per_ms = []
-        for _ in range(20):
-            one.step(MS)
-            per_ms.append(one.encoder_counts())
-        assert many.step_counts(MS, 20) == per_ms
-        assert state(many) == state(one)
-        events = one.drain_events()
-        assert many.drain_events() == events
-        torches += [e for e in events if e["kind"] == "torch"]
-    assert many.now_ns >= 6 * 10**9 and many.encoder_counts() != (0, 0)
-    assert [(e["side"], e["on"], e["t_ns"]) for e in torches][:2] == [("left", True, 4 * 10**9),
-                                                                      ("left", False, 6 * 10**9)]

@@ -166,24 +166,6 @@ class World:
         if self._has_torches:
             self._check_torches()
 
-    def step_counts(self, dt_ns: int, n: int) -> list[tuple[int, int]]:
-        """`n` times `step(dt_ns)`, the encoder counts after each: one call for a quantum's
-        milliseconds instead of two per millisecond."""
-        out = []
-        r = self.robot
-        travelled, travel = r.travelled, r.travel
-        dt_ns, dt_phys, floor = int(dt_ns), self.dt_ns, math.floor
-        physics_step = self._physics_step
-        for _ in range(n):
-            target = self._now + dt_ns
-            while self._phys_ns + dt_phys <= target:
-                physics_step()
-            self._now = target
-            if self._has_torches:
-                self._check_torches()
-            out.append((floor(travelled[0] / travel * 2000.0), floor(travelled[1] / travel * 2000.0)))
-        return out
-
     def _physics_step_reference(self) -> None:
         r = self.robot
         self._phys_ns += self.dt_ns

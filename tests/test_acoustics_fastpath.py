@@ -105,3 +105,32 @@ def test_long_corridor_ping_for_ping_over_the_faces_within_reach():
         local = len(fast.a)
     assert local < len(room.segments()) / 2                 # most of the corridor is out of reach
     assert compare(room, pings=12, by_kind=False) > 12
+
+
+def test_transducers_pressed_against_corners_and_wall_ends():
+    """A collision can put a transducer millimetres from a box corner or a wall end, where the
+    beam bounds are at their most delicate: the culled code must still agree ping for ping."""
+    from world.robot import sensor_mounts
+    room = load_room("obstacles-tight")
+    cfg = make_config(None)
+    ref, fast = ReferenceAcoustics(room, cfg, 3), SonarAcoustics(room, cfg, 3)
+    fast.dense_max = {}
+    mounts = sensor_mounts()
+    heard = 0
+    for vx, vy in ref.verts:
+        for k, phi in enumerate(np.radians(np.arange(0, 360, 45))):
+            for gap, off in ((0.0005, 0.0), (0.003, 0.9), (0.02, 1.5), (0.0005, -1.2)):
+                i = k % 9                                   # this transducer sits `gap` from the vertex
+                mx, my, ma = mounts[i]
+                th = phi + math.pi - ma + off               # facing it, or `off` rad away
+                sx, sy = vx + gap * math.cos(phi), vy + gap * math.sin(phi)
+                x = sx - (mx * math.cos(th) - my * math.sin(th))
+                y = sy - (mx * math.sin(th) + my * math.cos(th))
+                group = [g for g in ([0, 3, 6], [1, 4, 7], [2, 5, 8]) if i in g][0]
+                sensors = [(j, x + mounts[j][0] * math.cos(th) - mounts[j][1] * math.sin(th),
+                            y + mounts[j][0] * math.sin(th) + mounts[j][1] * math.cos(th),
+                            th + mounts[j][2]) for j in group]
+                want = ref.echoes(sensors)
+                assert fast.echoes(sensors) == want, (vx, vy, phi, gap)
+                heard += sum(map(len, want))
+    assert heard > 100

@@ -40,6 +40,17 @@ Noise: per-echo amplitude fluctuation (dB, Gaussian) and range noise, from one s
 per receiving transducer; a weak echo fires the threshold a few carrier cycles later (small
 positive range bias).
 
+Two models, the same echoes: `ReferenceAcoustics` computes every path over every face, face pair
+and (face pair, circle) as dense arrays (memory and time grow with the square of the faces: 400
+faces 0.45 GB and seconds per ping); `SonarAcoustics`, the one the world uses, computes the same
+paths in the same order with the same expressions, but only where they can be heard: a path is
+kept only if its level beats M(r) - 5 sigma - 1 dB, so faces out of range or out of the beam
+(bounded by the pattern's largest value over the face) and face pairs whose bound fails, or whose
+transducer images cannot be joined through both faces, are never built; occlusion tests only
+faces whose box meets the leg's, all legs in one batch; rooms of 64+ faces are cut per ping to the
+faces within 2 x 35 ft. Rooms of few faces run the reference's arrays kind by kind (cheaper
+there). Exact: the same kept candidates, floats and noise draws (tests/test_acoustics_fastpath.py).
+
 Supported: all of the above, multipath of orders 1 and 2 (3 for circles), occlusion by faces and
 circles.
 Not modelled: the robot's body as a reflector beyond the close-range multiples (a transducer
@@ -603,9 +614,10 @@ CULL_DEG = 0.2                # the same on every least angle off the axis
 BOX_TOL_M = 1e-3              # face and leg bounding boxes grown by this for the occlusion test
 NEED_STEP_M = 0.01            # grid of the level-bound table
 IMAGE_TOL = 1e-4              # slack on the face parameters of the corner pre-test
+NEAR_M = 0.01                 # a face this close to a transducer may lie anywhere in its beam
+LOCAL_MIN_FACES = 64          # rooms with more faces are cut to those within reach of each ping
 # up to this many faces a kind runs the reference's dense arrays (cheaper there; measured with
 # process CPU time on generated halls of 4-40 faces: the crossovers lie between these and 2x them)
-LOCAL_MIN_FACES = 64          # rooms with more faces are cut to those within reach of each ping
 DENSE_MAX = {"_plane": 100, "_corner": 16, "_wall_cylinders": 24, "_diffuse": 60,
              "_wall_wall_cylinders": 6, "_edges": 16, "blocked": 24}
 
@@ -689,7 +701,7 @@ class SonarAcoustics(ReferenceAcoustics):
         along = (ap[..., 0] * e[..., 1] - ap[..., 1] * e[..., 0]) / den
         u = (ap[..., 0] * fy - ap[..., 1] * fx) / den
         on_axis = ok & (along >= 0) & (u >= -1e-9) & (u <= 1 + 1e-9)
-        theta = np.where(on_axis | (dist < 1e-9), 0.0, theta)   # ... unless the axis meets the face
+        theta = np.where(on_axis | (dist < NEAR_M), 0.0, theta)  # ... unless the axis meets the face
         step = self._theta[1] - self._theta[0]
         idx = np.clip(((theta - CULL_DEG) / step).astype(int), 0, len(self._pat_sup) - 1)
         return dist, self._pat_sup[idx], theta

@@ -54,6 +54,11 @@ Choices where the sources are silent ([?]/[M] in the spec), each a class constan
 * Integral velocity and trapezoid keep 8 fraction bits of position and velocity internally;
   the 127-step rule is reported ("velocity-step-too-large") and the command still obeyed.
 
+Fast samples (`fast_samples=True`, the default): integral velocity, the listing's mode, runs
+as one body on plain ints and the pins are looked at only after the samples that can change
+flags; `fast_samples=False` composes the per-step methods, the reference
+(tests/test_hctl1100_samples.py compares them on random programs).
+
 Policy `policy="tolerant"` reports only sequences with an effect on the chip's state; `"strict"`
 also reports every sequence the datasheet leaves undefined, among them the listing's own mode-set
 glitches. Behaviour is the same under both. See EVENT_WHATS for the `what` strings.
@@ -215,6 +220,9 @@ _STATUS_PROFILE, _STATUS_INIT_IDLE = int(Status.PROFILE), int(Status.INIT_IDLE)
 _STATUS_PINS_CLEAR = int(Status.STOP_CLEAR | Status.LIMIT_CLEAR)
 _SIGN_REVERSAL_INHIBIT = int(Status.SIGN_REVERSAL_INHIBIT)
 DOCUMENTED = {int(r) for r in Reg}
+_INT_CMD_VEL, _ACCEL_MSB, _ACCEL_LSB = int(Reg.INT_CMD_VEL), int(Reg.ACCEL_MSB), int(Reg.ACCEL_LSB)
+_FILTER_ZERO_A, _FILTER_POLE_B = int(Reg.FILTER_ZERO_A), int(Reg.FILTER_POLE_B)
+_FILTER_GAIN_K, _MOTOR_COMMAND, _PWM = int(Reg.FILTER_GAIN_K), int(Reg.MOTOR_COMMAND), int(Reg.PWM)
 # The same names for the hot paths: reading `Reg.X` or `Mode.X` off an enum class costs several
 # times a plain attribute read in Python 3.11. `_R`/`_C` hold ints, `_M`/`_P` the members.
 _R = SimpleNamespace(**{r.name: int(r) for r in Reg})
@@ -266,7 +274,7 @@ class Hctl1100:
 
     def __init__(self, sched, name: str, clock_hz: int = 1_000_000, policy: str = "tolerant",
                  events=None, on_pwm=None, on_prof=None, on_init_idle=None,
-                 reset_values: dict | None = None):
+                 reset_values: dict | None = None, fast_samples: bool = True):
         if policy not in POLICIES:
             raise ValueError(f"{name}: policy must be one of {POLICIES}")
         if not 100_000 <= clock_hz <= 2_000_000:
@@ -293,7 +301,7 @@ class Hctl1100:
         self.stats = {"bus_writes": 0, "bus_reads": 0, "contentions": 0, "samples": 0}
         self._write_table = self._build_write_table()
         self._read_table = self._build_read_table()
-        self._sample_dispatch = self._build_sample_table()
+        self._sample_dispatch = self._build_sample_table(fast_samples)
         self._sample_handle = None
         self._refresh_handle = None
         self._hard_reset_state()
@@ -650,17 +658,24 @@ class Hctl1100:
     def _on_sample(self) -> None:
         self._sample_handle = None
         self.stats["samples"] += 1
-        self._sample_dispatch[self._mode]()
+        mode = self._mode
+        self._sample_dispatch[mode]()
         self._prev_act = self._act_pos
-        self._update_pins()
+        if mode in self._pins_after:
+            self._update_pins()
         self._schedule_sample()
 
-    def _build_sample_table(self) -> dict:
+    def _build_sample_table(self, fast: bool) -> dict:
+        """`fast`: integral velocity (the listing's mode) in one body, and the pins looked at
+        only after the samples that can change flags (Align ending, a profile's last point;
+        every other flag change updates them where it happens)."""
+        self._pins_after = frozenset((_M.ALIGN, _M.TRAPEZOID) if fast else Mode)
         return {_M.INIT_IDLE: self._sample_idle, _M.ALIGN: self._sample_align,
                 _M.POSITION: self._sample_position,
                 _M.PROPORTIONAL_VELOCITY: self._sample_proportional_velocity,
                 _M.TRAPEZOID: self._sample_trapezoid,
-                _M.INTEGRAL_VELOCITY: self._sample_integral_velocity}
+                _M.INTEGRAL_VELOCITY: (self._sample_integral_velocity_fast if fast
+                                       else self._sample_integral_velocity)}
 
     def _sample_idle(self) -> None:
         """Servo loop open: the motor command stays as the host wrote it."""
@@ -690,6 +705,37 @@ class Hctl1100:
             self._prof_vel = max(self._prof_vel - accel, target)
         self._advance_command(self._prof_vel)
         self._sample_position()
+
+    def _sample_integral_velocity_fast(self) -> None:
+        """`_sample_integral_velocity` (ramp, command advance, filter, output) written out in
+        one body on plain ints; tests/test_hctl1100_samples.py holds it to the reference."""
+        r = self.regs
+        target = r[_INT_CMD_VEL]
+        target = (target - 0x100 if target & 0x80 else target) << 8
+        vel = self._prof_vel
+        if vel != target:
+            accel = (r[_ACCEL_MSB] & 0x7F) << 8 | r[_ACCEL_LSB]
+            if vel < target:
+                vel = vel + accel if vel + accel < target else target
+            else:
+                vel = vel - accel if vel - accel > target else target
+            self._prof_vel = vel
+        total = (self._cmd_pos << 8) + self._cmd_frac + vel
+        cmd = (total >> 8) & MASK24
+        cmd = self._cmd_pos = cmd - 0x1000000 if cmd & 0x800000 else cmd
+        self._cmd_frac = total & 0xFF
+        x = (cmd - self._act_pos) & MASK24
+        x = x - 0x1000000 if x & 0x800000 else x
+        mc = (r[_FILTER_GAIN_K] * (256 * x - r[_FILTER_ZERO_A] * self._x_prev)
+              - 4 * r[_FILTER_POLE_B] * self._mc_prev) // 1024
+        mc = -128 if mc < -128 else 127 if mc > 127 else mc
+        self._x_prev, self._mc_prev = x, mc
+        if self._flags & _F2:
+            r[_MOTOR_COMMAND] = 0x80 + (mc if mc >= 0 else -mc if mc > -128 else 127)
+        else:
+            r[_MOTOR_COMMAND] = (mc + 0x80) & 0xFF
+        r[_PWM] = mc & 0xFF
+        self._update_pwm()
 
     def _sample_trapezoid(self) -> None:
         p = self._profile

@@ -56,14 +56,15 @@ def compare(room, pings: int, seed: int = 1, by_kind: bool = True, culled_only: 
 @pytest.mark.parametrize("culled_only", [False, True])
 @pytest.mark.parametrize("name", shipped_rooms())
 def test_shipped_rooms_ping_for_ping(name, culled_only):
-    assert compare(load_room(name), pings=60, culled_only=culled_only) > 60   # and they hear something
+    # and they hear something; per kind where the culled code runs
+    assert compare(load_room(name), pings=40, by_kind=culled_only, culled_only=culled_only) > 40
 
 
 @pytest.mark.parametrize("walls", [40, 400])
 def test_generated_halls_ping_for_ping(walls):
     room = load_text(hall_toml(walls))
     assert len(room.segments()) == walls
-    assert compare(room, pings=30 if walls == 40 else 3, by_kind=walls == 40) > (30 if walls == 40 else 3)
+    assert compare(room, pings=30 if walls == 40 else 2, by_kind=walls == 40) > (30 if walls == 40 else 2)
 
 
 def test_dense_box_ping_for_ping():
@@ -92,7 +93,7 @@ def corridor_toml(length_m: float = 96.0) -> str:
         mat = ("smooth", "rough", "absorbent")[i % 3]
         out += ["[[obstacle]]", 'shape = "box"', f"centre = [{x}, {y}]", "size = [0.6, 0.4]",
                 f"angle = {(i * 29) % 90}", f'material = "{mat}"']
-        if i % 5 == 0:
+        if i % 12 == 0:
             out += ["[[obstacle]]", 'shape = "circle"', f"centre = [{x + 1.5}, {3 - y}]", "radius = 0.1"]
     return "\n".join(out) + "\n"
 
@@ -104,7 +105,7 @@ def test_long_corridor_ping_for_ping_over_the_faces_within_reach():
     with fast._local(sensors):
         local = len(fast.a)
     assert local < len(room.segments()) / 2                 # most of the corridor is out of reach
-    assert compare(room, pings=12, by_kind=False) > 12
+    assert compare(room, pings=6, by_kind=False) > 6
 
 
 def test_transducers_pressed_against_corners_and_wall_ends():

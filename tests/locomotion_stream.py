@@ -21,7 +21,8 @@ through `serve_bus_packet` record by record (`serve="records"`, the reference) o
 
 `drive PATH SECONDS quanta` replays the quanta alone (`quanta_only`), `none` nothing: the
 differences of the instruction counts are the writes' and the quanta's; a fifth argument
-`packet` (or `records`) replays the packets instead of the calls.
+`packet` (or `records`) replays the packets instead of the calls, and a sixth, `convert`, only
+builds them (the conversion's count, to subtract).
 """
 from __future__ import annotations
 
@@ -293,6 +294,8 @@ def main(argv: list[str]) -> None:
         serve = argv[4] if len(argv) > 4 else "calls"
         if serve == "calls":
             drive(make_host(), stream)
+        elif len(argv) > 5 and argv[5] == "convert":      # the conversion alone, to subtract
+            packets(stream)
         else:
             drive_packets(make_host(), packets(stream), serve)
     elif what == "digest":

@@ -94,7 +94,9 @@ class LocomotionHost(BoardHost):
     def cycle_write(self, address: int, value: int, t: int) -> None:
         if t >= self._mark_t:
             self._encoders_to(t)
-        super().cycle_write(address, value, t)
+        self.sched.run_until(t)                 # BoardHost.cycle_write's, without a layer
+        self.writes += 1
+        self.board.io_write(address, value)
 
     def cycle_read(self, address: int, t: int) -> int:
         if t >= self._mark_t:

@@ -142,7 +142,8 @@ def steal_a_line_byte(line: str, controller: int, tries: int = 100) -> bytes:
 
 def test_a_second_reader_on_the_sonar_line_is_reported_and_the_run_goes_on(tmp_path):
     out = tmp_path / "run"
-    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=30", "SPEED=2", f"OUT={out}")
+    # edge following: a mission that does not fail on a collision the lost packet may cause
+    p = start_sim("MISSION=edge", "ROOM=thesis-fig81", "UNTIL=30", "SPEED=2", f"OUT={out}")
     try:
         line = printed_path(p, "sonar line")
         wait_virtual(out, 3.0)

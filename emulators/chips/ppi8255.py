@@ -199,7 +199,8 @@ class Ppi8255:
     def _mode_set(self, value: int) -> None:
         if value & _UNSUPPORTED_MODES:
             self._report("unsupported-mode", value=value)
-        self.control = value
+        if value != self._control:          # the same word gives the same directions
+            self.control = value
         # Intel 8255A: every mode-set word clears all output latches, even with equal directions.
         latch = self.latch
         latch["A"] = latch["B"] = latch["C"] = 0

@@ -10,10 +10,11 @@ Two physics paths, `World(..., physics=...)`, giving bit-identical results (test
                     without `Space.step`'s Python bookkeeping (mass checks of new bodies, deferred
                     adds and removes, post-step callbacks: the world's collision callbacks use none;
                     a step that would need them goes through `Space.step`, or is refused if a callback
-                    asked for them); pose and encoder counts read without building Vec2ds
-  "reference"       `Robot.pre_step` and `Space.step`, pymunk's public API only
+                    asked for them); the pose read without building Vec2ds
+  "reference"       `Robot.pre_step`, `Space.step`, `Robot.post_step`: pymunk's public API only
 "fast" falls back to "reference" where pymunk's internals it needs are missing (`World.physics`
-says which path runs).
+says which path runs). Torches are looked at after every step, but `LightField.torch_on` runs only
+once the time has reached a window's start or end (`LightField.torch_edges`).
 
 Inputs: PWM duty (0..100) and SIGN per motor, as the HCTL-1100s drive them (SIGN 0 = forward).
 Outputs: encoder counts, echo delays for a firing group, LDR divider volts, the true pose,

@@ -64,6 +64,18 @@ def unpack_json(data: bytes):
     return json.loads(data) if data else None
 
 
+_COUNTS_RUN: dict[int, struct.Struct] = {}
+
+
+def pack_counts(counts) -> bytes:
+    """COUNTS for each (left, right) pair, one struct call per length."""
+    n = len(counts)
+    fmt = _COUNTS_RUN.get(n)
+    if fmt is None:
+        fmt = _COUNTS_RUN[n] = struct.Struct("<" + "qq" * n)
+    return fmt.pack(*[c for pair in counts for c in pair])
+
+
 def ldr_query(t: int) -> bytes:
     return LDR_QUERY + _T.pack(t)
 

@@ -44,6 +44,7 @@ class WorldHost:
         self.faults = FaultSet.from_config(cfg, self.events)
         self._slipped = [0, 0]              # encoder counts lost to `slip` faults, per wheel
         self._slip = self.faults.wires("encoder-left", "encoder-right")
+        self._stall = self.faults.wires("motor-left", "motor-right")
         self.motors = ((0, 0), (0, 0))
         self.behaviour = "none"
         self.trajectory: list[tuple] = []
@@ -54,7 +55,7 @@ class WorldHost:
 
     def encoders(self) -> bytes:
         """The encoder counts of the quantum just stepped: at t0, then after each physics ms."""
-        return b"".join(m.COUNTS.pack(*c) for c in self._counts)
+        return m.pack_counts(self._counts)
 
     def ldr(self) -> tuple[float, float]:
         return self.world.ldr_volts()
@@ -62,19 +63,30 @@ class WorldHost:
     def step(self, t0: int, t1: int) -> None:
         """Physics t0 -> t1 with the PWM/SIGN of the previous quantum (the one quantum of latency
         between the HCTLs and the motors), keeping the counts at every millisecond on the way."""
-        self.world.set_motor_inputs(*self._motor_faults(t0))
-        self._counts = [self._reported(self.world.encoder_counts())]
-        for t in range(t0, t1, ENCODER_STEP_NS):
-            before = self.world.encoder_counts() if self._slip else None
-            self.world.step(ENCODER_STEP_NS)
-            if self._slip:
-                self._slip_faults(t, before, self.world.encoder_counts())
-            self._counts.append(self._reported(self.world.encoder_counts()))
+        world = self.world
+        world.set_motor_inputs(*(self._motor_faults(t0) if self._stall else self.motors))
+        if self._slip:
+            self._step_slipping(t0, t1)
+        else:                                    # the same steps, without the faults' bookkeeping
+            counts = world.encoder_counts
+            self._counts = [counts()]
+            for _ in range(t0, t1, ENCODER_STEP_NS):
+                world.step(ENCODER_STEP_NS)
+                self._counts.append(counts())
         self.clock.now = t1
         for ev in self.world.drain_events():
             self.events(ev)
         if t1 % TRAJECTORY_PERIOD_NS == 0:
             self._sample(t1)
+
+    def _step_slipping(self, t0: int, t1: int) -> None:
+        """`step` with `slip` faults on the encoders: each millisecond's counts checked."""
+        self._counts = [self._reported(self.world.encoder_counts())]
+        for t in range(t0, t1, ENCODER_STEP_NS):
+            before = self.world.encoder_counts()
+            self.world.step(ENCODER_STEP_NS)
+            self._slip_faults(t, before, self.world.encoder_counts())
+            self._counts.append(self._reported(self.world.encoder_counts()))
 
     def _motor_faults(self, t: int) -> tuple:
         """`stall`: the motor gets no drive (its PWM reaches it as 0) while the fault lasts."""

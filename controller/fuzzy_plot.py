@@ -5,8 +5,9 @@ a headless controller process. Angles on the x axis are the thesis's: relative t
 negative = left, -180..180.
 
 Supported: `plot_decision` (one PNG: Desired, Disallowed with its complement, and the fused set
-with the MOM, COA and CLA angles and CLA's chosen subset), `plot_figures` (Figs 64-67 as four
-PNGs). Not modelled: the development tool's live display (5.3.6).
+with the MOM, COA and CLA angles, CLA's chosen subset -- labelled "largest area", or "held area"
+when the cla-hold kept the previous direction's smaller one -- and, given `applied`, the steering
+the navigator actually sent as a thick black line), `plot_figures` (Figs 64-67 as four PNGs). Not modelled: the development tool's live display (5.3.6).
 """
 from __future__ import annotations
 
@@ -45,17 +46,25 @@ def _draw_disallowed(ax, d):
     _axes_common(ax, "mu")
 
 
-def _draw_fused(ax, d, methods=METHODS):
+def subset_label(d):
+    """What CLA's chosen subset is: the largest area, or the previous direction's area held."""
+    return "held area (cla-hold, not the largest)" if "cla-hold" in d.flags else "largest area"
+
+
+def _draw_fused(ax, d, methods=METHODS, applied=None):
     ax.fill_between(DIRECTIONS, d.fused, color="tab:purple", alpha=0.35)
     if d.cla_subset is not None and "CLA" in methods:
         sub = d.cla_subset
         ax.fill_between(DIRECTIONS[sub], d.fused[sub], color="tab:blue", alpha=0.35,
-                        label="largest area")
+                        label=subset_label(d))
     for m in methods:
         a = d.angles[m]
         if a is not None:
             colour, style = METHOD_STYLE[m]
             ax.axvline(a, color=colour, ls=style, lw=1.5, label=f"{m} {a:.1f} deg")
+    if applied is not None:
+        ax.axvline(applied, color="black", lw=2.5, alpha=0.8, gid="applied",
+                   label=f"applied {applied:.1f} deg")
     ax.set_title(f"Steering Angle = min(Desired, 1 - Disallowed); selected {d.method}",
                  fontsize=9)
     if ax.get_legend_handles_labels()[0]:
@@ -70,18 +79,24 @@ def _save(fig, path):
     return path
 
 
-def plot_decision(decision, path, title=None):
-    """One PNG of the three fuzzy sets and the three defuzzified angles; returns path."""
+def decision_figure(decision, title=None, applied=None):
+    """The Figure of plot_decision (its third axes: the fused set, angles and applied steering)."""
     fig = Figure(figsize=(7.0, 7.0))
     axes = fig.subplots(3, 1, sharex=True)
     _draw_desired(axes[0], decision)
     _draw_disallowed(axes[1], decision)
-    _draw_fused(axes[2], decision)
+    _draw_fused(axes[2], decision, applied=applied)
     axes[2].set_xlabel("direction relative to heading (deg, negative = left)")
     if title:
         fig.suptitle(title, fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return fig
+
+
+def plot_decision(decision, path, title=None, applied=None):
+    """One PNG of the three fuzzy sets, the three defuzzified angles and `applied`, the steering
+    the navigator sent (after a detour or keep-off; None: not marked); returns path."""
+    return _save(decision_figure(decision, title, applied), path)
 
 
 def plot_figures(decision, out_dir, prefix="fig"):

@@ -148,7 +148,7 @@ def plot_run(out: Path, room, events: list[dict]) -> None:
     csv = out / "trajectory.csv"
     if not csv.exists():
         return
-    from world.plot import plot_trajectory
+    from world.plot import map_node_count, plot_trajectory
     rows = []
     with open(csv) as fh:
         next(fh)
@@ -156,7 +156,7 @@ def plot_run(out: Path, room, events: list[dict]) -> None:
             t, x, y, h, b = line.rstrip("\n").split(",")
             rows.append((float(t), float(x), float(y), float(h), b))
     plot_trajectory(room, rows, str(out / "trajectory.png"), landmarks=landmark_positions(rows, events),
-                    target=room.target)
+                    target=room.target, map_nodes=map_node_count(out))
 
 
 # --------------------------------------------------------------------------------------- interrupted runs

@@ -365,6 +365,7 @@ class FuzzyNavigator:
         self.approaching = False
         self.done = False
         self.last_decision = None
+        self.last_steer = None          # the steering sent with last_decision (its plot marks it)
 
     # ---- hardware ----
     def begin(self):
@@ -503,7 +504,7 @@ class FuzzyNavigator:
         self.bb.report({"kind": "target", "what": "reached", "x": round(pose[0], 4),
                         "y": round(pose[1], 4), "distance_m": round(dist, 4)})
         if self.last_decision is not None:
-            self.plot(self.last_decision, "final")
+            self.plot(self.last_decision, "final", self.last_steer)
         if self.log:
             self.log.close()
             self.log = None
@@ -520,7 +521,7 @@ class FuzzyNavigator:
         self.bb.report({"kind": "protocol", "wire": WIRE, "what": what, **detail})
 
     def record(self, d, pose, steer, velocities):
-        self.last_decision = d
+        self.last_decision, self.last_steer = d, steer
         n = self.decisions
         self.decisions += 1
         if self.log:
@@ -531,9 +532,9 @@ class FuzzyNavigator:
             self.log.write(json.dumps(line, sort_keys=True, separators=(",", ":")) + "\n")
             self.log.flush()
         if n % self.plot_every == 0:
-            self.plot(d, f"{n:05d}")
+            self.plot(d, f"{n:05d}", steer)
 
-    def plot(self, d, label):
+    def plot(self, d, label, steer=None):
         """A decision's plot, drawn when the run ends (`bb.at_end`): matplotlib inside the task
         would cost the run ~150 ms of CPU per virtual second. Each Decision is a new object."""
         if not self.out or self.plots >= self.max_plots:
@@ -543,7 +544,7 @@ class FuzzyNavigator:
 
         def draw():
             from controller import fuzzy_plot    # matplotlib only when plots are wanted
-            fuzzy_plot.plot_decision(d, path, title=title)
+            fuzzy_plot.plot_decision(d, path, title=title, applied=steer)
         self.bb.at_end.append(draw)
         self.plots += 1
 

@@ -1,5 +1,9 @@
-"""wires.vcd: the pins of every board, merged by virtual time into one waveform file."""
+"""wires.vcd: the pins of every board, merged by virtual time into one waveform file, read back
+as a user would: a VCD reader, sigrok-cli (Debian's, as PulseView reads it) and GTKWave's save file."""
 import json
+import os
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -7,11 +11,14 @@ import pytest
 from wire.inproc import run_inprocess
 
 BIT_NS = 416_667                        # one bit at 2400 baud
+UNTIL_S = 4                             # HCTL strobes from ~2 s, the first ADC read at ~2.0 s
+TRACES = ("bus.asc", "serial.log", "events.jsonl", "sonar.csv", "trajectory.csv")
 
 
-def read_vcd(path: Path) -> dict[str, list[tuple[int, int]]]:
-    """{"scope.sub.name": [(t_ns, value), ...]} from a VCD file (the subset pyvcd writes)."""
-    ids, scope, waves, t = {}, [], {}, 0
+def read_vcd(path: Path) -> tuple[dict[str, list[tuple[int, str]]], list[str]]:
+    """({"scope.name": [(t_ns, value), ...]}, var names in header order) from a VCD file (the
+    subset pyvcd writes); the $dumpvars values are the changes at t = 0, as written ('x' too)."""
+    ids, scope, waves, names, t = {}, [], {}, [], 0
     for line in path.read_text().splitlines():
         parts = line.split()
         if not parts:
@@ -21,22 +28,15 @@ def read_vcd(path: Path) -> dict[str, list[tuple[int, int]]]:
         elif parts[0] == "$upscope":
             scope.pop()
         elif parts[0] == "$var":
+            assert parts[2] == "1", f"{parts[4]}: only 1-bit wires (sigrok reads no vectors)"
             ids[parts[3]] = ".".join(scope + [parts[4]])
             waves[ids[parts[3]]] = []
+            names.append(parts[4])
         elif parts[0].startswith("#"):
             t = int(parts[0][1:])
-        elif parts[0][0] in "01" and parts[0][1:] in ids:
-            waves[ids[parts[0][1:]]].append((t, int(parts[0][0])))
-        elif parts[0][0] == "b" and len(parts) == 2 and parts[1] in ids and "x" not in parts[0]:
-            waves[ids[parts[1]]].append((t, int(parts[0][1:], 2)))
-    return waves
-
-
-@pytest.fixture(scope="module")
-def wander(tmp_path_factory):
-    out = tmp_path_factory.mktemp("vcd")
-    run_inprocess("wander", "empty", seed=1, until_s=6, out_dir=out, vcd=True)
-    return out, read_vcd(out / "wires.vcd")
+        elif parts[0][0] in "01xz" and parts[0][1:] in ids:
+            waves[ids[parts[0][1:]]].append((t, parts[0][0]))
+    return waves, names
 
 
 def level_at(wave, t):
@@ -48,10 +48,62 @@ def level_at(wave, t):
     return v
 
 
-def test_the_sonar_lines_txd_waveform_decodes_to_the_packets_sent(wander):
-    out, w = wander
-    txd = w["sonar.TXD"]
-    falls = [txd[0][0]] + [t for (t, v), (_, prev) in zip(txd[1:], txd) if v == 0 and prev == 1]
+def bus(w, name: str) -> list[tuple[int, int]]:
+    """An 8-bit net from its eight wires NAME0..NAME7: [(t, value)] at each change."""
+    waves = [w[f"{name}{b}"] for b in range(8)]
+    times = sorted({t for wave in waves for t, _ in wave})
+    out = []
+    for t in times:
+        value = sum(int(level_at(wave, t)) << b for b, wave in enumerate(waves))
+        if not out or out[-1][1] != value:
+            out.append((t, value))
+    return out
+
+
+def ints(wave):
+    return [(t, int(v)) for t, v in wave]
+
+
+@pytest.fixture(scope="module")
+def light(tmp_path_factory):
+    out = tmp_path_factory.mktemp("vcd")
+    run_inprocess("light", "light", seed=1, until_s=UNTIL_S, out_dir=out, vcd=True)
+    return out, *read_vcd(out / "wires.vcd")
+
+
+def sigrok(*args: str) -> str:
+    """sigrok-cli's output; on a developer's machine without it the test says so and skips,
+    in CI (.ci/run installs it) a missing sigrok-cli fails."""
+    if shutil.which("sigrok-cli") is None:
+        why = "sigrok-cli is not installed (apt-get install sigrok-cli)"
+        if os.environ.get("CI"):
+            pytest.fail(why + ": .ci/run should have installed it")
+        pytest.skip(why)
+    return subprocess.run(["sigrok-cli", *args], capture_output=True, text=True, check=True,
+                          timeout=300).stdout
+
+
+def test_every_signal_has_its_reset_level_from_time_0(light):
+    _, w, _ = light
+    at0 = {name: wave[0] for name, wave in w.items()}
+    assert all(t == 0 and v in "01" for t, v in at0.values()), \
+        [name for name, (t, v) in at0.items() if t or v not in "01"]
+    level = {name: int(v) for name, (_, v) in at0.items()}
+    assert level["sonar.TXD"] == level["controller.com2_SIN"] == 1          # mark
+    for side in ("left", "right"):                                          # strobes idle high
+        assert all(level[f"locomotion.hctl_{side}_{p}"] for p in ("ALE", "CS", "RW", "OE"))
+        assert all(level[f"locomotion.hctl_{side}_PWM{b}"] == 0 for b in range(8))
+    for port in ("ppi1_PA", "ppi1_PB", "ppi1_PC", "ppi2_PA", "ppi2_PB", "ppi2_PC"):
+        assert bus(w, f"locomotion.{port}")[0] == (0, 0xFF)                 # RESET: inputs
+    assert [level[f"light.adc_{p}"] for p in ("ALE", "START", "OE", "EOC")] == [0, 0, 0, 1]
+    assert [level[f"sonar.INIT{m}"] for m in (1, 2, 3)] == [0, 0, 0]
+    assert level["sonar.SENSOR_0"] == 1                                     # P2 latch 0xFF
+
+
+def test_the_sonar_lines_txd_waveform_decodes_to_the_packets_sent(light):
+    out, w, _ = light
+    txd = ints(w["sonar.TXD"])
+    falls = [t for (t, v), (_, prev) in zip(txd[1:], txd) if v == 0 and prev == 1]
     decoded, t_free = [], 0
     for t in falls:                                    # start bits, as a UART would hunt them
         if t < t_free:
@@ -61,13 +113,13 @@ def test_the_sonar_lines_txd_waveform_decodes_to_the_packets_sent(wander):
         decoded.append(sum(b << k for k, b in enumerate(bits[1:9])))
         t_free = t + 10 * BIT_NS - 200_000
     sent = [int(line.split()[1], 16) for line in (out / "serial.log").read_text().splitlines()
-            if " rx " not in line]                       # error notes are extra lines
+            if line[:1].isdigit() and " rx " not in line]      # not a header or an error note
     assert bytes(decoded[:58]) == bytes(sent[:58]) and bytes(decoded[:1]) == b"S"
 
 
-def test_each_ping_raises_init_and_an_echo_follows(wander):
-    _, w = wander
-    init, echo = w["sonar.INIT1"], w["sonar.ECHO1"]
+def test_each_ping_raises_init_and_an_echo_follows(light):
+    _, w, _ = light
+    init, echo = ints(w["sonar.INIT1"]), ints(w["sonar.ECHO1"])
     rises = [t for t, v in init if v == 1]
     assert len(rises) >= 10
     for t in rises[:10]:
@@ -75,24 +127,89 @@ def test_each_ping_raises_init_and_an_echo_follows(wander):
         assert after and after[0] - t < 62_000_000           # within the 6500's 35 ft window
 
 
-def test_the_listings_write_strobes_show_on_the_hctl_pins(wander):
-    _, w = wander
-    ale, cs, pa = w["locomotion.hctl_left.ALE"], w["locomotion.hctl_left.CS"], w["locomotion.ppi1.PA"]
+def test_the_listings_write_strobes_show_on_the_hctl_pins(light):
+    _, w, _ = light
+    ale, cs = ints(w["locomotion.hctl_left_ALE"]), ints(w["locomotion.hctl_left_CS"])
+    pa = bus(w, "locomotion.ppi1_PA")
     assert {0xFD, 0xFA, 0xFE, 0xFF} <= {v for _, v in pa}             # Write_To_Register's PA steps
     low = [t for t, v in ale if v == 0]
     assert low and all(level_at(pa, t) & 0x02 == 0 for t in low[:50])   # ALE = PA1 (platform.toml)
     assert any(v == 0 for _, v in cs)
-    pwm = w["locomotion.hctl_left.PWM"]
-    assert any(v > 0 for _, v in pwm)
+    assert any(v > 0 for _, v in bus(w, "locomotion.hctl_left_PWM"))
 
 
-def test_without_vcd_1_it_is_left_out_and_the_rest_unchanged(tmp_path, wander):
-    out, _ = wander
-    s = run_inprocess("wander", "empty", seed=1, until_s=6, out_dir=tmp_path)
+def test_each_adc_read_shows_an_oe_pulse_of_the_ior_strobe_width(light):
+    from emulators.boards.light import IOR_PULSE_NS
+    _, w, _ = light
+    oe = ints(w["light.adc_OE"])
+    pulses = [(t1 - t0) for (t0, v0), (t1, v1) in zip(oe, oe[1:]) if v0 == 1 and v1 == 0]
+    assert len(pulses) >= 4 and set(pulses) == {IOR_PULSE_NS}
+    assert len(oe) == 1 + 2 * len(pulses)                                # no pulse lost in a merge
+
+
+def test_every_signal_name_is_unique_without_its_scope(light):
+    out, w, names = light
+    assert len(names) == len(set(names)) == len(w)
+    shown = [line[2:].split(":")[0] for line in sigrok("-i", str(out / "wires.vcd"), "-I", "vcd",
+                                                       "--show").splitlines()
+             if line.startswith("- ")]
+    assert shown == names                                  # sigrok's channel list, no scopes
+
+
+def test_sigrok_reads_the_whole_run_and_decodes_the_first_sonar_packet(light):
+    out, w, names = light
+    vcd = str(out / "wires.vcd")
+    show = sigrok("-i", vcd, "-I", "vcd:downsample=1000", "--show")           # 1 MHz samples
+    count = int(show.split("Logic sample count:")[1].split()[0])
+    assert UNTIL_S * 1_000_000 <= count < (UNTIL_S + 0.1) * 1_000_000
+    assert f"Channels: {len(names)}" in show
+    rx = sigrok("-i", vcd, "-I", "vcd:downsample=100", "-P", "uart:rx=TXD:baudrate=2400",
+                "-A", "uart=rx-data")
+    decoded = bytes(int(line.split()[-1], 16) for line in rx.splitlines())
+    first = decoded[:decoded.index(b"E") + 1]
+    assert first.startswith(b"S") and len(first) == 29      # S, nine 3-digit distances, E
+    sent = [line for line in (out / "serial.log").read_text().splitlines() if line[:1].isdigit()]
+    assert first == bytes(int(line.split()[1], 16) for line in sent[:29])
+
+
+def gtkw_signals(path: Path) -> list[str]:
+    """The signal names a GTKWave save file refers to (plain traces and combined vectors)."""
+    out = []
+    for line in path.read_text().splitlines():
+        if line.startswith("#{"):
+            out += line.split("} ", 1)[1].split()
+        elif line and line[0] not in "[@-*":
+            out.append(line)
+    return out
+
+
+def test_the_shipped_gtkwave_save_file_names_only_signals_of_the_run(light):
+    out, w, _ = light
+    shipped = Path(__file__).parents[1] / "wire" / "wires.gtkw"
+    assert (out / "wires.gtkw").read_bytes() == shipped.read_bytes()       # copied beside the VCD
+    named = gtkw_signals(shipped)
+    assert set(named) <= set(w), sorted(set(named) - set(w))
+    assert set(named) == set(w)                                             # and every one of them
+    text = shipped.read_text().splitlines()
+    groups = [text[i + 1] for i, line in enumerate(text) if line == "@800200"]
+    assert groups == ["-sonar board", "-locomotion board", "-light board", "-controller"]
+
+
+def test_without_vcd_1_it_is_left_out_and_the_traces_are_the_same(tmp_path, light):
+    out, _, _ = light
+    s = run_inprocess("light", "light", seed=1, until_s=UNTIL_S, out_dir=tmp_path)
     assert not (tmp_path / "wires.vcd").exists() and s["digests"]["wires"] is None
-    assert (tmp_path / "bus.asc").read_bytes() == (out / "bus.asc").read_bytes()
+    for name in TRACES:                                 # pin logging changes no behaviour
+        assert (tmp_path / name).read_bytes() == (out / name).read_bytes(), name
     first = json.loads((out / "summary.json").read_text())["digests"]
     assert first["wires"] and first["bus"] == s["digests"]["bus"]
+
+
+def test_two_signals_of_one_name_are_refused(tmp_path):
+    from wire.vcd import write_vcd
+    part = (["a.OE"], [1], b"")
+    with pytest.raises(ValueError, match="OE"):
+        write_vcd(tmp_path / "w.vcd", [part, (["b.OE"], [1], b"")])
 
 
 def test_a_spilled_pin_log_gives_the_same_part(tmp_path):

@@ -1,14 +1,27 @@
-"""wires.vcd: the run's pin-level waveforms (INTERFACES §2), for GTKWave or PulseView.
+"""wires.vcd: the run's pin-level waveforms (INTERFACES §2), for GTKWave, PulseView or sigrok-cli.
 
 Each host keeps a `PinLog` of its own pins' changes (a board knows its pins; nothing crosses a
 process boundary for this during the run). At the end each process leaves its log in
 `.parts/<name>.pins` and the launcher (or the in-process run) merges them by time into one
 VCD file with pyvcd, 1 ns resolution, a fixed date line so equal runs give equal files.
 
-Signals (scope.name): locomotion.ppi1/ppi2 PA, PB, PC (8-bit, the port pins: an input bit reads
-1, as the pull-ups hold it), locomotion.hctl_left/right ALE, CS, RW, OE, PWM (duty %), SIGN;
-sonar INIT1-3, BINH1-3, ECHO1-3, TXD (after line faults); controller.com2 SIN (as the 16550 is
-given it); light.adc ALE, START, EOC, OE.
+Every signal has its defined level from time 0: each host declares its pins up front
+(`PinLog.declare`) at the levels its chips have after reset, and those are the `$dumpvars`
+values, so no signal is `x` (GTKWave's red band) and a UART decoder finds the line at mark.
+
+Signals: one scope per board, and every name unique without its scope (sigrok and PulseView drop
+scopes): locomotion ppi1_PA0..7, PB0..7, PC0..7, ppi2_PA0..7, ... (the port pins: an input bit
+reads 1, as the pull-ups hold it), hctl_left_/hctl_right_ ALE, CS, RW, OE, SIGN and PWM0..7 (the
+duty in %, as eight bits: not a pin, the PULSE waveform is not drawn); sonar INIT1-3, BINH1-3,
+ECHO1-3, SENSOR_* gates, TXD (after line faults); controller com2_SIN (as the 16550 is given
+it); light adc_ALE, adc_START, adc_EOC, adc_OE (OE high for the IOR# strobe, 500 ns).
+Only 1-bit wires: libsigrok's VCD input (0.5.2, Debian 12) stops at the first vector change
+("Unsupported signal size"), so an 8-bit value is written as eight wires NAME0 (LSB)..NAME7;
+the shipped save file `wire/wires.gtkw` (copied beside each wires.vcd) groups the signals per
+board and combines each port's bits back into one hex vector for GTKWave.
+
+Not modelled: the HCTL PULSE waveform (the duty is given as a number), the AD buses' data while
+the HCTL drives them (an input port reads 1s here).
 """
 from __future__ import annotations
 
@@ -17,6 +30,7 @@ from array import array
 from pathlib import Path
 
 VCD_DATE = "Sat Jan 01 00:00:00 2000"     # fixed: the trace is in virtual time
+END = -1                                  # the net index of a log's end-of-run row
 
 
 class PinLog:
@@ -39,6 +53,8 @@ class PinLog:
         self.last: list[int] = []
         self.data = array("q")
         self._spill = None                  # (path, file) once spill_to was called
+        self.marks_end = False              # True: the host is stepped to the end of every
+                                            # quantum, so its time at the end is the run's end
 
     def log(self, net: str, level: int, width: int = 1, t: int | None = None) -> None:
         i = self.index.get(net)
@@ -54,6 +70,11 @@ class PinLog:
         if self._spill is not None and len(self.data) >= self.SPILL_AT:
             self._spill_now()
 
+    def declare(self, net: str, level: int, width: int = 1) -> None:
+        """The net's level from time 0 (its chip's reset level): the VCD's initial value."""
+        if self.enabled:
+            self.log(net, level, width, t=0)
+
     def spill_to(self, path: Path) -> None:
         self._spill = (Path(path), open(path, "xb"))
 
@@ -67,7 +88,15 @@ class PinLog:
         for k, level in enumerate(bits):
             self.log(net, level, t=t_start + k * bit_ns)
 
+    def _end(self) -> None:
+        """The log's last row, from the host that `marks_end`: its time at the end of the run
+        (net END), so the VCD spans the whole run and not only up to its last change. (A host
+        that runs ahead, or wakes for cycles only, ends at a time that depends on the race.)"""
+        if self.marks_end:
+            self.data.extend((self.clock.now, END, 0))
+
     def part(self) -> tuple[list, list, bytes]:
+        self._end()
         if self._spill is None:
             return self.names, self.widths, self.data.tobytes()
         self._spill_now()
@@ -76,6 +105,7 @@ class PinLog:
 
     def save(self, path: Path) -> None:
         """The part for the merge: names and widths, and the changes (or where they were spilled)."""
+        self._end()
         if self._spill is not None:
             self._spill_now()
             self._spill[1].close()
@@ -98,24 +128,69 @@ def load(path: Path) -> tuple[list, list, bytes]:
 PIN_HOSTS = ("sonar-board", "locomotion-board", "light-board", "controller")   # merge order
 
 
+GTKW = Path(__file__).with_name("wires.gtkw")    # the shipped save file, copied beside the VCD
+
+
 def write_vcd(path: Path, parts: list[tuple[list, list, bytes]]) -> int:
-    """Merge PinLog parts, in host order, into one VCD file; returns the change count."""
+    """Merge PinLog parts, in host order, into one VCD file of 1-bit wires (an 8-bit net as
+    NAME0..NAME7), with `wires.gtkw` beside it; returns the change count (of the logs' nets).
+    Changes at t = 0 (the declared levels) are the initial values."""
     import numpy as np
     from vcd import VCDWriter
     logs = [np.frombuffer(blob, dtype=np.int64).reshape(-1, 3) for _, _, blob in parts]
     host = np.concatenate([np.full(len(log), h) for h, log in enumerate(logs)]).tolist()
     rows = np.concatenate(logs)
-    order = np.argsort(rows[:, 0], kind="stable")   # equal times keep host and log order
-    with open(path, "w") as fh, VCDWriter(fh, timescale="1 ns", date=VCD_DATE,
-                                          version="limerick-robot wire.vcd") as w:
-        variables = [[w.register_var(*_scope_var(name), "wire", size=width)
-                      for name, width in zip(names, widths)] for names, widths, _ in parts]
-        for k in order.tolist():
-            t, i, level = rows[k].tolist()
-            w.change(variables[host[k]][i], t, level)
-    return len(order)
+    order = np.argsort(rows[:, 0], kind="stable").tolist()   # equal times keep host and log order
+    nets = [[_wires(name, width) for name, width in zip(names, widths)] for names, widths, _ in parts]
+    _check_unique(nets)
+    level = [[None] * len(n) for n in nets]
+    first = 0
+    while first < len(order) and rows[order[first], 0] == 0:   # the declared levels
+        k = order[first]
+        if rows[k, 1] != END:
+            level[host[k]][rows[k, 1]] = int(rows[k, 2])
+        first += 1
+    end = int(rows[:, 0].max()) if len(rows) else 0      # the run's end, or the last change
+    with open(path, "w") as fh:
+        w = VCDWriter(fh, timescale="1 ns", date=VCD_DATE, version="limerick-robot wire.vcd")
+        wires = [[[w.register_var(scope, var, "wire", size=1, init=_bit(level[h][i], b))
+                   for b, (scope, var) in enumerate(n)] for i, n in enumerate(hn)]
+                 for h, hn in enumerate(nets)]
+        for k in order[first:]:
+            t, i, new = rows[k].tolist()
+            if i == END:
+                continue
+            h = host[k]
+            old, bits = level[h][i], wires[h][i]
+            level[h][i] = new
+            if len(bits) == 1:
+                w.change(bits[0], t, new)
+                continue
+            moved = (-1 if old is None else old ^ new) & ((1 << len(bits)) - 1)
+            for b, var in enumerate(bits):
+                if moved >> b & 1:
+                    w.change(var, t, new >> b & 1)
+        w.close(end)
+    if GTKW.exists():
+        Path(path).with_name(GTKW.name).write_bytes(GTKW.read_bytes())
+    return int((rows[:, 1] != END).sum())
 
 
-def _scope_var(name: str) -> tuple[str, str]:
+def _wires(name: str, width: int) -> list[tuple[str, str]]:
+    """(scope, var) of each 1-bit wire of a net: itself, or NAME0 (LSB)..NAME7 for a vector."""
     scope, _, var = name.rpartition(".")
-    return scope or "top", var
+    scope = scope or "top"
+    return [(scope, var)] if width == 1 else [(scope, f"{var}{b}") for b in range(width)]
+
+
+def _bit(level: int | None, b: int) -> str | int:
+    return "x" if level is None else level >> b & 1
+
+
+def _check_unique(nets: list) -> None:
+    """Every wire's name is unique without its scope (sigrok and PulseView show no scopes)."""
+    seen: dict[str, str] = {}
+    for scope, var in (wire for hn in nets for n in hn for wire in n):
+        if var in seen:
+            raise ValueError(f"wires.vcd: signal {var} in both {seen[var]} and {scope}")
+        seen[var] = scope

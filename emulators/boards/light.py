@@ -23,6 +23,8 @@ from __future__ import annotations
 from emulators.chips.adc0808 import Adc0808, EarlyRead
 
 IOW_PULSE_NS = 500            # IOW# low time of an 8-bit ISA I/O write (~4 wait states at 8 MHz)
+IOR_PULSE_NS = IOW_PULSE_NS   # IOR# low time of a read: OE's width in the pin log (the read itself
+                              # is at the cycle's time; back-to-back cycles keep separate pulses)
 WIRE = "light-board"
 
 
@@ -111,7 +113,7 @@ class LightBoard:
         self._pin("OE", 1)
         value = self.adc.read()
         self.adc.set_oe(0)
-        self._pin("OE", 0)
+        self._pin("OE", 0, self.sched.now + IOR_PULSE_NS)
         return self._bus_byte(value)
 
     def peek(self, address: int) -> int:
@@ -133,9 +135,12 @@ class LightBoard:
         self._pin("ALE", level)
         self._pin("START", level)
 
-    def _pin(self, name: str, level: int) -> None:
+    def _pin(self, name: str, level: int, t: int | None = None) -> None:
         if self.on_pin is not None:
-            self.on_pin(name, level)
+            if t is None:
+                self.on_pin(name, level)
+            else:                                # a level due later: on_pin(net, level, width, t)
+                self.on_pin(name, level, 1, t)
 
     def snapshot(self) -> dict:
         return {"adc": self.adc.snapshot(), **self.counts}

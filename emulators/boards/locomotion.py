@@ -306,7 +306,7 @@ class LocomotionBoard:
         if self._stuck and self._stuck.get((ppi, port), (0,))[0]:
             value, mask = self._stuck_lines(ppi, port, value, mask)
         if self.on_pin is not None:
-            self.on_pin(f"{ppi}.P{port}", value | (~mask & 0xFF), 8)
+            self.on_pin(f"{ppi}_P{port}", value | (~mask & 0xFF), 8)
         for drive in self._port_drivers[ppi, port]:
             drive(value, mask)
 
@@ -402,12 +402,12 @@ class LocomotionBoard:
     def _strobe_pins(self, side: str, **levels) -> None:
         if self.on_pin is not None:
             for pin, level in levels.items():
-                self.on_pin(f"hctl_{side}.{pin.upper()}", level, 1)
+                self.on_pin(f"hctl_{side}_{pin.upper()}", level, 1)
 
     def _motor_changed(self, side: str, duty: int, sign: int) -> None:
         if self.on_pin is not None:
-            self.on_pin(f"hctl_{side}.PWM", duty, 8)
-            self.on_pin(f"hctl_{side}.SIGN", sign, 1)
+            self.on_pin(f"hctl_{side}_PWM", duty, 8)
+            self.on_pin(f"hctl_{side}_SIGN", sign, 1)
         if self.on_motor:
             self.on_motor(self.wiring.motor_names[side], duty, sign)
 

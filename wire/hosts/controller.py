@@ -47,7 +47,8 @@ class ControllerHost:
         trace_on = cfg.trace and out_dir is not None
         self.bus_trace = BusTrace(out_dir / f"bus.{cfg.bus_format}" if trace_on else None)
         self.serial_log = open(out_dir / "serial.log", "w") if trace_on else None
-        self.pins = PinLog(self.sched, enabled=trace_on and cfg.vcd, prefix="controller.com2.")
+        self.pins = PinLog(self.sched, enabled=trace_on and cfg.vcd, prefix="controller.com2_")
+        self.pins.declare("SIN", 1)                    # the line idles at mark
         self.faults = FaultSet.from_config(cfg, self.events)
         self._uart_faults = [lf for lf in self.faults.live.get("sonar-serial", ())
                              if lf.fault.kind in ("break", "baud-drift")]

@@ -19,7 +19,7 @@ class LightHost(BoardHost):
     the world for the LDR voltages when a write starts a conversion (the ADC samples then)."""
 
     name = "light-board"
-    pin_scope = "light.adc."
+    pin_scope = "light.adc_"
 
     def __init__(self, cfg, ldr_source):
         self.ldr_source = ldr_source       # callable() -> (left_v, right_v) from the world
@@ -29,7 +29,10 @@ class LightHost(BoardHost):
 
     def _make_board(self):
         from emulators.boards.light import LightBoard
-        return LightBoard(self.sched, self.events, on_pin=self.pins.log if self.pins.enabled else None)
+        board = LightBoard(self.sched, self.events, on_pin=self.pins.log if self.pins.enabled else None)
+        for pin in ("ALE", "START", "EOC", "OE"):                 # the ADC's levels after reset
+            self.pins.declare(pin, getattr(board.adc, pin))
+        return board
 
     def cycle_write(self, address: int, value: int, t: int) -> None:
         self.cycle_t = t

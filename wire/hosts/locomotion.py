@@ -38,7 +38,23 @@ class LocomotionHost(BoardHost):
 
     def _make_board(self):
         from emulators.boards.locomotion import LocomotionBoard
-        return LocomotionBoard(self.sched, self.events, on_pin=self.pins.log if self.pins.enabled else None)
+        board = LocomotionBoard(self.sched, self.events, on_pin=self.pins.log if self.pins.enabled else None)
+        self._declare_pins(board)
+        self.pins.marks_end = True              # the world steps this board every quantum
+        return board
+
+    def _declare_pins(self, board) -> None:
+        """The levels after RESET: every 8255 port an input (its pins read 1 through the
+        pull-ups), the HCTL strobes idle high, PWM 0 and SIGN as the chips reset them."""
+        for ppi, chip in board.ppi.items():
+            for port in "ABC":
+                mask = chip.output_mask(port)
+                self.pins.declare(f"{ppi}_P{port}", chip.latch[port] & mask | ~mask & 0xFF, 8)
+        for side, chip in board.hctl.items():
+            for pin, level in zip(("ALE", "CS", "RW", "OE"), chip.strobe_levels):
+                self.pins.declare(f"hctl_{side}_{pin}", level)
+            self.pins.declare(f"hctl_{side}_PWM", chip.pwm_duty, 8)
+            self.pins.declare(f"hctl_{side}_SIGN", chip.sign)
 
     def _schedule_stuck(self, lf, ppi: str, port: str) -> None:
         """A `stuck-bit` on a port line: the net is held from `start` to the end of its window."""

@@ -38,6 +38,9 @@ class SonarHost:
         self._t0 = self._t1 = self._line_free = self._bit_ns = 0
         self.board = SonarBoard(self.sched, self.events, ping=ping, tx=self._tx,
                                 on_pin=self.pins.log if self.pins.enabled else None)
+        for net, level in self.board.pins.items():     # the port latches and modules after reset
+            self.pins.declare(net, level)
+        self.pins.declare("TXD", 1)                    # the line idles at mark
         self.board.start()
 
     def _tx(self, t_start: int, byte: int, bit_ns: int) -> None:

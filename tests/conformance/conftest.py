@@ -1,5 +1,10 @@
 """Targets of the conformance kit: the device given by --sonar-port / --bus, or else the project's
-own board started on its own (`python -m wire.serve`) for the session and stopped after it."""
+own board started on its own (`python -m wire.serve`) for the session and stopped after it.
+
+Only what was aimed at runs: with --sonar-port (SONAR_PORT) alone the locomotion-bus tests are
+skipped, with --bus (BUS) alone the sonar-stream ones, each with a reason saying so (pytest -rs),
+and the session header says what the kit is aimed at. With neither, both run on the built-in boards.
+"""
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +16,34 @@ from wire.channel import Channel
 
 ROOT = Path(__file__).resolve().parents[2]
 ISA_CYCLE_NS = 1000
+
+
+AIMS = {"test_sonar_stream.py": ("--sonar-port", "SONAR_PORT"), "test_locomotion_bus.py": ("--bus", "BUS")}
+
+
+def _aimed(config) -> dict[str, str | None]:
+    return {opt: config.getoption(opt) for opt, _ in AIMS.values()}
+
+
+def pytest_report_header(config):
+    given = {k: v for k, v in _aimed(config).items() if v}
+    if not given:
+        return "conformance: aimed at the built-in boards (python -m wire.serve)"
+    return "conformance: aimed at " + ", ".join(f"{k} {v}" for k, v in given.items()) + \
+        "; only those tests run"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Aimed at one device only: the other kind's tests are skipped, not run on a built-in board."""
+    aimed = _aimed(config)
+    if not any(aimed.values()):
+        return
+    for item in items:
+        opt, var = AIMS.get(item.path.name, (None, None))
+        if opt and not aimed[opt]:
+            given = " and ".join(f"{o}" for o, v in aimed.items() if v)
+            item.add_marker(pytest.mark.skip(reason=f"not aimed at: only {given} given; {opt} / {var} "
+                                                    "aims these at a device (neither: the built-in boards)"))
 
 
 def _serve(*args):

@@ -1,6 +1,7 @@
 """Conformance of a live sonar-board packet stream (thesis App. 3, robot.md §6; INTERFACES §6).
 
-Aimed at --sonar-port (a serial device or pty), else at `python -m wire.serve sonar` at real time.
+Aimed at --sonar-port / SONAR_PORT (a serial device or pty), else at `python -m wire.serve sonar`
+at real time; skipped when only --bus / BUS is given.
 The stream is read at 2400 8N1 for ~6 s of wall time: framing (`S`, nine 3-digit inch readings,
 `E`, back to back), value range, packet period, and bytes no faster than 2400 baud allows.
 """

@@ -7,7 +7,8 @@ negative = left, -180..180.
 Supported: `plot_decision` (one PNG: Desired, Disallowed with its complement, and the fused set
 with the MOM, COA and CLA angles, CLA's chosen subset -- labelled "largest area", or "held area"
 when the cla-hold kept the previous direction's smaller one -- and, given `applied`, the steering
-the navigator actually sent as a thick black line), `plot_figures` (Figs 64-67 as four PNGs). Not modelled: the development tool's live display (5.3.6).
+the navigator actually sent as a thick black line), `plot_figures` (Figs 64-67 as four PNGs).
+Not modelled: the development tool's live display (5.3.6).
 """
 from __future__ import annotations
 

@@ -18,7 +18,8 @@ def serve_locomotion(tmp_path, faults):
     fault_file = tmp_path / "faults.toml"
     fault_file.write_text(faults)
     p = subprocess.Popen([sys.executable, "-m", "wire.serve", "locomotion", "--bus", str(tmp_path / "bus.sock"),
-                          "--faults", str(fault_file), "--once", "--events", str(tmp_path / "events.jsonl")], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+                          "--faults", str(fault_file), "--once", "--events", str(tmp_path / "events.jsonl")],
+                         cwd=ROOT, stdout=subprocess.PIPE, text=True)
     ready = p.stdout.readline().split()
     assert ready[0] == "bus", ready
     return p, ready[1]

@@ -83,13 +83,15 @@ def test_an_hctl_register_reads_back_what_the_listing_wrote(bus, motor):
 
 
 def test_each_hctl_answers_for_itself(bus):
-    L.Write_To_Register(bus, L.LEFT, R_FILTER_ZERO_A, 0x11)
-    L.Write_To_Register(bus, L.RIGHT, R_FILTER_ZERO_A, 0x22)
     says = "each chip has its own CS (PA2 left, PA6 right) and AD bus (port C left, port B right)"
-    check(mismatch("left HCTL-1100 R20H (11H written left, then 22H right)", 0x11,
-                   L.Read_Register(bus, L.LEFT, R_FILTER_ZERO_A), says),
-          mismatch("right HCTL-1100 R20H (11H written left, then 22H right)", 0x22,
-                   L.Read_Register(bus, L.RIGHT, R_FILTER_ZERO_A), says))
+    lines = []
+    for left, right in ((0x55, 0xAA), (0xAA, 0x55)):
+        L.Write_To_Register(bus, L.LEFT, R_FILTER_ZERO_A, left)
+        L.Write_To_Register(bus, L.RIGHT, R_FILTER_ZERO_A, right)
+        where = f"R20H ({left:02X}H written left, then {right:02X}H right)"
+        lines += [mismatch(f"left HCTL-1100 {where}", left, L.Read_Register(bus, L.LEFT, R_FILTER_ZERO_A), says),
+                  mismatch(f"right HCTL-1100 {where}", right, L.Read_Register(bus, L.RIGHT, R_FILTER_ZERO_A), says)]
+    check(*lines)
 
 
 @MOTORS

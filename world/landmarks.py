@@ -16,12 +16,14 @@ GROUND_TRUTH = {
 
 
 def comparison_rows(room_name: str, nodes: list[dict]) -> list[tuple]:
-    """(node, robot type, robot distance_to_next, thesis type, thesis distance, true edge) rows."""
+    """(node, robot type, robot distance_to_next, thesis type, thesis distance, true edge) rows;
+    nodes numbered from 0 as location.map, summary.json and trajectory.png (the thesis's
+    landmark 1 is node 0)."""
     truth = GROUND_TRUTH.get(room_name)
     rows = []
     for i in range(max(len(nodes), len(truth["types"]) if truth else 0)):
         n = nodes[i] if i < len(nodes) else {}
         t = (truth["types"][i], truth["thesis_distances_in"][i], truth["edges_in"][i]) \
             if truth and i < len(truth["types"]) else ("", "", "")
-        rows.append((i + 1, n.get("type", ""), n.get("distance_to_next", ""), *t))
+        rows.append((i, n.get("type", ""), n.get("distance_to_next", ""), *t))
     return rows

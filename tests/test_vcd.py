@@ -138,13 +138,19 @@ def test_the_listings_write_strobes_show_on_the_hctl_pins(light):
     assert any(v > 0 for _, v in bus(w, "locomotion.hctl_left_PWM"))
 
 
-def test_each_adc_read_shows_an_oe_pulse_of_the_ior_strobe_width(light):
-    from emulators.boards.light import IOR_PULSE_NS
-    _, w, _ = light
+def test_each_adc_read_shows_an_oe_pulse_as_wide_as_the_isa_read_cycle(light):
+    from emulators import platform
+    out, w, _ = light
+    cycle_ns = platform.load()["isa"]["cycle_ns"]
     oe = ints(w["light.adc_OE"])
     pulses = [(t1 - t0) for (t0, v0), (t1, v1) in zip(oe, oe[1:]) if v0 == 1 and v1 == 0]
-    assert len(pulses) >= 4 and set(pulses) == {IOR_PULSE_NS}
+    assert len(pulses) >= 4 and set(pulses) == {cycle_ns}
     assert len(oe) == 1 + 2 * len(pulses)                                # no pulse lost in a merge
+    csv = sigrok("-i", str(out / "wires.vcd"), "-I", "vcd:downsample=1000", "-C", "adc_OE",
+                 "-O", "csv")                                              # 1 MHz samples
+    levels = [line for line in csv.splitlines() if line in ("0", "1")]
+    rises = sum(a == "0" and b == "1" for a, b in zip(levels, levels[1:]))
+    assert rises == len(pulses)                                            # each one shows there
 
 
 def test_every_signal_name_is_unique_without_its_scope(light):

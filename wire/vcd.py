@@ -14,11 +14,15 @@ scopes): locomotion ppi1_PA0..7, PB0..7, PC0..7, ppi2_PA0..7, ... (the port pins
 reads 1, as the pull-ups hold it), hctl_left_/hctl_right_ ALE, CS, RW, OE, SIGN and PWM0..7 (the
 duty in %, as eight bits: not a pin, the PULSE waveform is not drawn); sonar INIT1-3, BINH1-3,
 ECHO1-3, SENSOR_* gates, TXD (after line faults); controller com2_SIN (as the 16550 is given
-it); light adc_ALE, adc_START, adc_EOC, adc_OE (OE high for the IOR# strobe, 500 ns).
+it); light adc_ALE, adc_START (the 500 ns write strobe), adc_EOC, adc_OE (high for the ISA
+read cycle, platform.toml [isa] cycle_ns, so a read shows even at 1 MHz sampling).
 Only 1-bit wires: libsigrok's VCD input (0.5.2, Debian 12) stops at the first vector change
 ("Unsupported signal size"), so an 8-bit value is written as eight wires NAME0 (LSB)..NAME7;
 the shipped save file `wire/wires.gtkw` (copied beside each wires.vcd) groups the signals per
-board and combines each port's bits back into one hex vector for GTKWave.
+board and combines each port's bits back into one hex vector for GTKWave. The file ends at the
+run's end (the locomotion board's last quantum), not at its last change. sigrok/PulseView read
+it at 1 GHz; `-I vcd:downsample=1000` (1 MHz) is enough for UART decoding at 2400 baud and the
+OE pulses, `downsample=100` also shows the 500 ns write strobes.
 
 Not modelled: the HCTL PULSE waveform (the duty is given as a number), the AD buses' data while
 the HCTL drives them (an input port reads 1s here).

@@ -23,8 +23,6 @@ from __future__ import annotations
 from emulators.chips.adc0808 import Adc0808, EarlyRead
 
 IOW_PULSE_NS = 500            # IOW# low time of an 8-bit ISA I/O write (~4 wait states at 8 MHz)
-IOR_PULSE_NS = IOW_PULSE_NS   # IOR# low time of a read: OE's width in the pin log (the read itself
-                              # is at the cycle's time; back-to-back cycles keep separate pulses)
 WIRE = "light-board"
 
 
@@ -55,6 +53,8 @@ class LightBoard:
         self.sched = sched
         self.events = events
         self.on_pin = on_pin
+        # OE's width in the pin log: the ISA read cycle (the read itself is at the cycle's time)
+        self.read_cycle_ns = int(platform.get("isa", {}).get("cycle_ns", 1000))
         self.adc = Adc0808(sched, events, int(light.get("adc_clock_hz", 1_000_000)),
                            vref_plus=float(light.get("adc_vref", 5.0)), early_read=early_read,
                            on_eoc=lambda level: self._pin("EOC", level))
@@ -113,7 +113,7 @@ class LightBoard:
         self._pin("OE", 1)
         value = self.adc.read()
         self.adc.set_oe(0)
-        self._pin("OE", 0, self.sched.now + IOR_PULSE_NS)
+        self._pin("OE", 0, self.sched.now + self.read_cycle_ns)
         return self._bus_byte(value)
 
     def peek(self, address: int) -> int:

@@ -169,13 +169,13 @@ def test_sigrok_reads_the_whole_run_and_decodes_the_first_sonar_packet(light):
     count = int(show.split("Logic sample count:")[1].split()[0])
     assert UNTIL_S * 1_000_000 <= count < (UNTIL_S + 0.1) * 1_000_000
     assert f"Channels: {len(names)}" in show
-    rx = sigrok("-i", vcd, "-I", "vcd:downsample=100", "-P", "uart:rx=TXD:baudrate=2400",
+    rx = sigrok("-i", vcd, "-I", "vcd:downsample=1000", "-P", "uart:rx=TXD:baudrate=2400",
                 "-A", "uart=rx-data")
     decoded = bytes(int(line.split()[-1], 16) for line in rx.splitlines())
     first = decoded[:decoded.index(b"E") + 1]
     assert first.startswith(b"S") and len(first) == 29      # S, nine 3-digit distances, E
     sent = [line for line in (out / "serial.log").read_text().splitlines() if line[:1].isdigit()]
-    assert first == bytes(int(line.split()[1], 16) for line in sent[:29])
+    assert decoded == bytes(int(line.split()[1], 16) for line in sent)    # every byte of the run
 
 
 def gtkw_signals(path: Path) -> list[str]:

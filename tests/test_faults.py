@@ -2,7 +2,6 @@
 and leaves evidence: fault events, the bytes and cycles in the traces, and summary.json counts."""
 import json
 import math
-import re
 import subprocess
 import sys
 from pathlib import Path
@@ -37,12 +36,15 @@ def row(s, fid):
     return next(r for r in s["faults"] if r["id"] == fid)
 
 
-SERIAL_LINE = re.compile(r"^\S+ ([0-9A-F]{2}) .$")     # a received byte; error notes are extra lines
+def serial_rows(out: Path) -> list[list[str]]:
+    """serial.log's byte lines: t_s, byte, char, rx (what the UART took); # lines are comments."""
+    return [line.split() for line in (out / "serial.log").read_text().splitlines()
+            if not line.startswith("#")]
 
 
 def serial_bytes(out: Path) -> list[int]:
-    """The bytes the controller's UART received, from serial.log."""
-    return [int(m.group(1), 16) for m in map(SERIAL_LINE.match, (out / "serial.log").read_text().splitlines()) if m]
+    """The bytes that reached the controller's UART on the line, from serial.log."""
+    return [int(r[1], 16) for r in serial_rows(out)]
 
 
 def bus_cycles(out: Path) -> list[tuple[float, int, int]]:
@@ -129,11 +131,15 @@ def test_a_break_and_a_baud_drift_show_in_the_uarts_line_status(tmp_path):
                  'id = "brk"\nwire = "sonar-serial"\nkind = "break"\nstart = 5.0\nduration = 1.0',
                  'id = "slow"\nwire = "sonar-serial"\nkind = "baud-drift"\npercent = 8.0\nstart = 10.0\nduration = 3.0')
     clean = run_inprocess("cruise", "empty", seed=1, until_s=16)
-    errors = [line.split() for line in (out / "serial.log").read_text().splitlines() if " rx " in line]
-    breaks = [float(e[0]) for e in errors if "BI" in e[-1]]
-    framing = [float(e[0]) for e in errors if e[-1] == "FE"]
+    comments = [line.split() for line in (out / "serial.log").read_text().splitlines()
+                if line.startswith("# ") and " rx " in line]
+    breaks = [float(c[1]) for c in comments if c[3] == "00" and c[4].startswith("BI,FE")]
+    rows = serial_rows(out)
+    framing = [float(r[0]) for r in rows if r[3].startswith("FE")]
     assert len(breaks) == 1 and 5.0 <= breaks[0] < 6.0            # one 0x00 with BI+FE per break
+    assert all(not 5.0 < float(r[0]) < 5.99 or r[3] == "none" for r in rows)   # held at space
     assert framing and all(10.0 <= t < 13.1 for t in framing)      # 8 %: the stop bit sampled in D7
+    assert len(rows) == s["sonar"]["bytes"]                        # one line per byte sent
     assert row(s, "brk")["count"] == 1 and row(s, "slow")["count"] > 100
     assert s["sonar"]["packets_accepted"] < clean["sonar"]["packets_accepted"] - 5
     assert s["sonar"]["bytes"] == clean["sonar"]["bytes"]          # the board sent them all
@@ -195,7 +201,13 @@ def test_a_cut_ale_line_leaves_the_left_hctl_without_an_address(tmp_path):
     lost = [e for e in s["events"] if e.get("what") == "write-no-address"]
     assert lost and not [e for e in clean["events"] if e.get("what") == "write-no-address"]
     assert s["distance_travelled_m"] < 0.6 * clean["distance_travelled_m"]
-    assert abs(s["final_pose"][2] - clean["final_pose"][2]) > 90       # the right wheel alone: it spins
+    assert turned(s) > turned(clean) + 90                 # the right wheel alone: it spins
+
+
+def turned(summary) -> float:
+    """Degrees turned over the run, from the trajectory's headings (each in [-180, 180))."""
+    hs = [row[3] for row in summary["trajectory"]]
+    return sum(abs((b - a + 180) % 360 - 180) for a, b in zip(hs, hs[1:]))
 
 
 def test_a_stalled_motor_and_a_slipping_encoder_bend_the_cruise(tmp_path):

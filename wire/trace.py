@@ -55,9 +55,71 @@ class BusTrace:
             self.writer = None
 
 
-def serial_line(t_ns: int, byte: int, note: str = "") -> str:
-    ch = chr(byte) if 32 <= byte < 127 else "."
-    return f"{t_ns / 1e9:.9f} {byte:02X} {ch}{(' ' + note) if note else ''}\n"
+SERIAL_HEADER = (
+    "# serial.log: the sonar line into COM2, one line per byte the sonar board sent (lines "
+    "starting with # are comments)\n"
+    "# t_s byte char rx    t_s: start bit, virtual s since power-on; byte: hex; char: printable "
+    "ASCII or '.'; rx: what the 16550 took: ok, its error flags (BI,FE,PE,OE), or none; "
+    ":XX the byte(s) it took where they differ\n")
+HOLD_NS = 10**9          # a byte's line is written at the latest this long after its start bit
+
+
+def serial_row(t_ns: int, byte: int, rx: str) -> str:
+    ch = chr(byte) if 32 < byte < 127 else "."          # a space would split the columns
+    return f"{t_ns / 1e9:.9f} {byte:02X} {ch} {rx}\n"
+
+
+class SerialLog:
+    """serial.log: each byte the board sent, on one line with what COM2's 16550 made of it.
+
+    The 16550 decides a character some bits after its start bit (at the stop bit), so a byte's
+    line waits for it: a character belongs to the sent byte whose start bit it found (its stop
+    sample 9.5 bit times after it, the start found within a 16x tick). A character with no sent
+    byte under its start bit (a break on an idle line) is a `#` line of its own.
+    """
+
+    def __init__(self, path: Path):
+        self.fh = open(path, "w")
+        self.fh.write(SERIAL_HEADER)
+        self.pending: list[list] = []          # [t_ns, byte, bit_ns, error codes, bytes taken]
+
+    def sent(self, t_ns: int, byte: int, bit_ns: int) -> None:
+        self.pending.append([t_ns, byte, bit_ns, set(), []])
+
+    def received(self, t_stop_ns: int, byte: int, errors) -> None:
+        p = self.pending
+        i = len(p) - 1
+        while i >= 0 and p[i][0] > t_stop_ns - 9.25 * p[i][2]:
+            i -= 1
+        if i >= 0 and t_stop_ns - 9.5 * p[i][2] < p[i][0] + 10 * p[i][2]:
+            p[i][3].update(errors)
+            p[i][4].append(byte)
+            self._write(i)
+            return
+        self._write(i + 1)
+        codes = ",".join(sorted(errors)) or "ok"
+        self.fh.write(f"# {t_stop_ns / 1e9:.9f} rx {byte:02X} {codes}: no byte sent under "
+                      f"its start bit\n")
+
+    def settle(self, t_ns: int) -> None:
+        """Write the lines of bytes sent more than HOLD_NS before t_ns."""
+        n = 0
+        while n < len(self.pending) and self.pending[n][0] < t_ns - HOLD_NS:
+            n += 1
+        self._write(n)
+
+    def _write(self, n: int) -> None:
+        """The lines of the first n pending bytes (no later character can be theirs)."""
+        for t, byte, _, errors, taken in self.pending[:n]:
+            rx = ",".join(sorted(errors)) or ("ok" if taken else "none")
+            if taken and taken != [byte]:
+                rx += ":" + "+".join(f"{b:02X}" for b in taken)
+            self.fh.write(serial_row(t, byte, rx))
+        del self.pending[:n]
+
+    def close(self) -> None:
+        self._write(len(self.pending))
+        self.fh.close()
 
 
 def digest(path: Path) -> str | None:

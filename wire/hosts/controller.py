@@ -22,7 +22,7 @@ from wire.events import EventSink
 from wire.faults import FaultSet
 from wire.progress import NoProgress
 from wire.sched import Scheduler
-from wire.trace import BusTrace, serial_line
+from wire.trace import BusTrace, SerialLog
 from wire.vcd import PinLog
 
 
@@ -46,7 +46,7 @@ class ControllerHost:
                               on_rx_char=self._rx_char)
         trace_on = cfg.trace and out_dir is not None
         self.bus_trace = BusTrace(out_dir / f"bus.{cfg.bus_format}" if trace_on else None)
-        self.serial_log = open(out_dir / "serial.log", "w") if trace_on else None
+        self.serial_log = SerialLog(out_dir / "serial.log") if trace_on else None
         self.pins = PinLog(self.sched, enabled=trace_on and cfg.vcd, prefix="controller.com2_")
         self.pins.declare("SIN", 1)                    # the line idles at mark
         self.faults = FaultSet.from_config(cfg, self.events)
@@ -98,8 +98,8 @@ class ControllerHost:
             self.bus.write_burst(out)
 
     def _rx_char(self, t: int, byte: int, errors) -> None:
-        if self.serial_log is not None and errors:
-            self.serial_log.write(serial_line(t, byte, "rx " + ",".join(sorted(errors))))
+        if self.serial_log is not None:
+            self.serial_log.received(t, byte, errors)
 
     def _packet(self, t_s: float, distances) -> None:
         self.packets.append((round(t_s, 6), *list(distances)[:9]))
@@ -112,12 +112,14 @@ class ControllerHost:
                 self.events.protocol("sonar-serial", "line-bytes-lost", expected=len(frames),
                                      read=len(data))
             frames = [(t, bit, b) for (t, bit, _), b in zip(frames, data)]
+        if self.serial_log is not None:
+            self.serial_log.settle(t0)
         if self._uart_faults:
             self._breaks(t0)
         for t, bit, byte in frames:
             self.line_bytes += 1
             if self.serial_log is not None:
-                self.serial_log.write(serial_line(t, byte))
+                self.serial_log.sent(t, byte, bit)
             bit = self._drift(t, bit) if self._uart_faults else bit
             if self.pins.enabled:
                 self.pins.frame("SIN", t, bit, byte)

@@ -15,7 +15,8 @@ Wiring (the board knows it; nets named as on the schematic):
 
 Supported: the listing's sequence (write, a read >= 72.5 us later) returns the channel's code; reads
 during a conversion follow the ADC's policy and are reported by it; a read while OE would float
-cannot happen (every read drives OE).
+cannot happen (every read drives OE). The pin log (`on_pin(net, level)`, or `(net, level, 1, t)`
+for a level due at t) shows OE high for one ISA read cycle ([isa] cycle_ns), ALE/START for IOW#.
 Not modelled: LDR resistance and divider (the world gives volts), bus timing inside a cycle.
 """
 from __future__ import annotations

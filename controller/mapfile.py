@@ -92,7 +92,8 @@ def read_location_map(path) -> list[Node]:
 
 
 def Write_Nodes_To_File(bb) -> list[str]:
-    """Write nodes.txt and location.map into params["out_dir"]; returns the paths written."""
+    """Write nodes.txt and location.map into params["out_dir"]; returns the paths written (the
+    `map-written` event names the files, relative to the run directory)."""
     out_dir = bb.params.get("out_dir")
     if not out_dir:
         bb.emit("map-written", paths=[])
@@ -102,5 +103,5 @@ def Write_Nodes_To_File(bb) -> list[str]:
     txt, bin_ = out / "nodes.txt", out / "location.map"
     txt.write_text(nodes_text(bb.num_nodes, bb.node))
     bin_.write_bytes(location_map_bytes(bb.num_nodes, bb.node))
-    bb.emit("map-written", paths=[str(txt), str(bin_)])
-    return [str(txt), str(bin_)]
+    bb.emit("map-written", paths=[txt.name, bin_.name])     # in the run directory: the event
+    return [str(txt), str(bin_)]                             # must not depend on where it is

@@ -4,6 +4,7 @@ Starts the five processes, connects them (socketpairs for the lockstep and the I
 for the sonar line and its monitor), watches them, stops all of them on every exit path (mission
 end, UNTIL, Ctrl-C / SIGTERM, any process dying), then writes the run directory.
 Exit status: 0 success or UNTIL reached, 1 mission failure or a process died, 2 bad input.
+`--help` lists the variables with their meanings and defaults, and the missions (exit 0).
 """
 from __future__ import annotations
 
@@ -31,8 +32,8 @@ from wire.rundir import RunDirError, overwrite_switch
 from wire.rundir import prepare as prepare_run_dir
 from wire.vcd import PIN_HOSTS, write_vcd
 from wire.vcd import load as load_pins
-from wire.summary import (build_summary, decide_outcome, merge_events, plot_run, protocol_count,
-                          write_events, write_summary)
+from wire.summary import (build_summary, decide_outcome, given, merge_events, plot_run,
+                          protocol_count, write_events, write_summary)
 
 NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"]
 # numpy's OpenBLAS would start a thread per core in every process for nothing (no BLAS is used)
@@ -40,6 +41,39 @@ PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at
 CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
              "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG"]
+
+
+HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
+    ("MISSION", "the mission (below)", "map"),
+    ("ROOM", "a shipped room (empty, obstacles, obstacles-tight, thesis-fig81, thesis-fig50, "
+             "corridor-door, light) or a room TOML file", "thesis-fig81"),
+    ("SEED", "integer 0..2**32-1 seeding every random source", "1"),
+    ("UNTIL", "virtual seconds (0.001..1e6) after which the run stops", "the mission's own limit"),
+    ("SPEED", "0 as fast as possible, 1 real time, k k x real time (0.01..1000)", "0"),
+    ("FAULTS", "a fault file (TOML; wire/fault_examples/)", "none"),
+    ("OUT", "run directory, created fresh and 0700", "runs/<UTC time>-<mission>"),
+    ("OVERWRITE", "1 empties an earlier run's OUT first", "0"),
+    ("WATCHDOG", "wall seconds (1..86400) with no process advancing that end the run", "30"),
+    ("START", "x,y,heading_deg start pose (m, degrees, 0 = +x, CCW)", "the room's own"),
+    ("MAP", "location.map to load (navigate)", "the newest runs/*-map/location.map"),
+    ("DEST", "destination node (navigate), 0-based as location.map", "2"),
+    ("TARGET", "target x,y in metres (fuzzy)", "the room's own"),
+    ("DEFUZZ", "MOM, COA or CLA (fuzzy)", "CLA"),
+    ("SENSOR7", "bearing of the left diagonal sonar, 315 or 300", "300"),
+    ("TRACE", "0 turns off bus.<BUSLOG>, serial.log and wires.vcd", "1"),
+    ("VCD", "1 writes wires.vcd, the pin-level waveforms", "0"),
+    ("BUSLOG", "bus trace format: asc, blf, log or csv (csv loses direction and channel)", "asc"),
+]
+
+
+def help_text() -> str:
+    width = max(len(v) for v, _, _ in HELP_VARIABLES)
+    lines = [__doc__.rstrip(), "", "usage: python -m wire.sim [VAR=value ...]   (or make sim VAR=value ...)",
+             "", "variables (meaning; default):"]
+    lines += [f"  {v:<{width}}  {meaning}; default {default}" for v, meaning, default in HELP_VARIABLES]
+    lines += ["", "missions:"]
+    lines += [f"  {k:<{width}}  {m.tasks}; limit {m.until_s:g} s" for k, m in MISSIONS.items()]
+    return "\n".join(lines)
 
 
 class BadInput(Exception):
@@ -86,6 +120,7 @@ def latest_map() -> str | None:
 class Launcher:
     def __init__(self, cfg, room, out: Path):
         self.cfg, self.room, self.out = cfg, room, out
+        self.argv: list[str] = []          # the command line as given (summary.json, config.json)
         self.parts = out / ".parts"
         self.procs: dict[str, subprocess.Popen] = {}
         self.exit_order: list[str] = []
@@ -100,6 +135,7 @@ class Launcher:
         cfg_file = self.parts / "config.json"
         progress.create(self.parts / "progress")
         cfg_file.write_text(json.dumps({"run": self.cfg.to_dict(), "out_dir": str(self.out),
+                                        "argv": self.argv,
                                         "room_path": self.cfg.room,
                                         "progress": str(self.parts / "progress")}))
         ticks = {n: Channel.pair(n) for n in NAMES[1:]}
@@ -270,8 +306,7 @@ def input_problem(cfg, room) -> str | None:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     if argv and argv[0] in ("-h", "--help"):
-        print(__doc__)
-        print("missions: " + "; ".join(f"{k}: {v.tasks}" for k, v in MISSIONS.items()))
+        print(help_text())
         return 0
     from world.room import RoomError, load_room
     try:
@@ -297,6 +332,7 @@ def main(argv=None) -> int:
         return 2
     cfg.out_dir = str(out)
     launcher = Launcher(cfg, room, out)
+    launcher.argv = list(argv)
 
     def on_signal(signum, _frame):
         launcher.interrupted = signal.Signals(signum).name
@@ -336,6 +372,7 @@ def main(argv=None) -> int:
     except Exception as exc:       # a plot must never lose the summary
         print(f"sim: trajectory.png not drawn: {exc}", file=sys.stderr)
     summary = build_summary(cfg, room.name, stats, processes, outcome, virtual_ns, wall, out, protocol)
+    summary.update(given(argv))
     if wstats.get("first_quantum_at"):          # command to the world's first quantum
         summary["start_up_seconds"] = round(wstats["first_quantum_at"] - command_started_at(), 3)
     if wstats.get("loop_wall_s"):               # the quanta alone: what SPEED paces
@@ -368,14 +405,24 @@ def print_result(s: dict, out: Path) -> None:
     print(f"  {'files':<32} {out}/")
 
 
+MAP_COLUMNS = (("node", ">"), ("robot type", "<"), ("robot in", ">"), (" type", "<"), ("in", ">"),
+               ("true edge in", ">"))
+MAP_GAPS = ("  ", "  ", " ", "   ", "  ", "   ")     # before each column: robot, thesis, truth groups
+
+
 def print_map(s: dict) -> None:
-    """The robot's map beside the thesis's table and the room's true edge lengths."""
+    """The robot's map beside the thesis's table and the room's true edge lengths, each column
+    as wide as its header or its widest value (the thesis column's header names the figure)."""
     from world.landmarks import GROUND_TRUTH, comparison_rows
     truth = GROUND_TRUTH.get(s["room"])
     head = f"thesis {truth['figure']}" if truth else "thesis"
-    print(f"\n  {'node':>4}  {'robot type':<10} {'robot in':>8}   {head + ' type':<22} {'in':>4}   {'true edge in':>12}")
-    for node, rtype, rdist, ttype, tdist, edge in comparison_rows(s["room"], s["map"]):
-        print(f"  {node:>4}  {rtype:<10} {rdist!s:>8}   {ttype:<22} {tdist!s:>4}   {edge!s:>12}")
+    names = [head + n if n == " type" else n for n, _ in MAP_COLUMNS]
+    rows = [[str(v) for v in r] for r in comparison_rows(s["room"], s["map"])]
+    widths = [max(len(x) for x in col) for col in zip(names, *rows)]
+    print()
+    for cells in (names, *rows):
+        print("".join(f"{gap}{cell:{align}{w}}" for gap, cell, (_, align), w in
+                      zip(MAP_GAPS, cells, MAP_COLUMNS, widths)).rstrip())
     print()
 
 

@@ -1,6 +1,9 @@
 """The end of a run: outcome rule, merged events.jsonl, summary.json, trajectory.png, digests.
 
 Shared by the multi-process launcher (`wire.sim`) and the in-process harness (`wire.inproc`).
+summary.json holds the run's inputs (`inputs`: every variable's effective value; `repeat`: the
+command that runs it again; from `wire.sim` also `command` and `variables` as given), final_pose
+with the heading in [-180, 180) as trajectory.csv, and digests that do not depend on OUT's path.
 
 `python -m wire.summary OUT` finishes a run whose launcher died before writing its summary
 (`kill -9`, a crash): the processes, ended by PR_SET_PDEATHSIG, leave their parts in `OUT/.parts/`,
@@ -83,14 +86,54 @@ def build_summary(cfg: RunConfig, room_name: str, stats: dict, processes: list[d
                 "monitor": ctl.get("monitor")},          # clients of bus.sock (five processes)
         "collisions": wld.get("collisions", 0),
         "distance_travelled_m": wld.get("distance_travelled_m", 0.0),
-        "final_pose": wld.get("final_pose"),
+        "final_pose": normal_pose(wld.get("final_pose")),
         "map": ctl.get("map") or [],
         "navigation": ctl.get("navigation") or {},
         "faults": fault_rows(cfg, stats),
         "digests": {"bus": digest(out / f"bus.{cfg.bus_format}"), "serial": digest(out / "serial.log"),
                     "events": digest(out / "events.jsonl"), "wires": digest(out / "wires.vcd")} if out else {},
+        "inputs": run_inputs(cfg),
+        "repeat": repeat_command(cfg),
     }
+    if cfg.extra:
+        # in-process behaviour options (no variable for them), as JSON can hold them
+        summary["params"] = json.loads(json.dumps(cfg.extra, default=repr))
     return summary
+
+
+def normal_pose(pose: list | None) -> list | None:
+    """x, y, heading with the heading in [-180, 180) degrees, as trajectory.csv gives it."""
+    if not pose:
+        return pose
+    x, y, h = pose
+    return [x, y, round((h + 180.0) % 360.0 - 180.0, 2)]
+
+
+def run_inputs(cfg: RunConfig) -> dict:
+    """The variables that made the run, as `python -m wire.sim` takes them (null: the default;
+    OUT, OVERWRITE and WATCHDOG do not change what a run does). MAP and FAULTS are absolute."""
+    def floats(v):
+        return None if v is None else ",".join(repr(float(x)) for x in v)
+    return {"MISSION": cfg.mission, "ROOM": cfg.room, "SEED": str(cfg.seed),
+            "UNTIL": None if cfg.until_s is None else repr(float(cfg.until_s)),
+            "SPEED": repr(float(cfg.speed)), "START": floats(cfg.start), "DEST": str(cfg.dest),
+            "MAP": cfg.map_path, "TARGET": floats(cfg.target), "FAULTS": cfg.faults,
+            "SENSOR7": str(cfg.sensor7), "DEFUZZ": cfg.defuzz, "TRACE": "1" if cfg.trace else "0",
+            "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format}
+
+
+def given(argv: list[str]) -> dict:
+    """The launcher's command line and its VAR=value arguments, as typed (or as make passed them)."""
+    import shlex
+    return {"command": shlex.join(["python", "-m", "wire.sim", *argv]),
+            "variables": {k: v for k, _, v in (a.partition("=") for a in argv)}}
+
+
+def repeat_command(cfg: RunConfig) -> str:
+    """The command line that runs it again (into a new run directory)."""
+    import shlex
+    given = [f"{k}={v}" for k, v in run_inputs(cfg).items() if v is not None]
+    return shlex.join(["python", "-m", "wire.sim", *given])
 
 
 def fault_rows(cfg: RunConfig, stats: dict) -> list[dict]:
@@ -254,6 +297,8 @@ def summary_from_parts(out: Path) -> dict:
         cfg.faults = None
     summary = build_summary(cfg, room.name if room else Path(cfg.room).stem, stats, processes,
                             ("failure", reason), virtual_ns, _wall_span(parts), out, protocol_count(merged))
+    if "argv" in cfgd:
+        summary.update(given(cfgd["argv"]))
     summary["interrupted"] = True
     write_summary(out, summary)
     shutil.rmtree(parts)

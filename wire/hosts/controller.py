@@ -44,6 +44,7 @@ class ControllerHost:
         self.com2_base = plat["cpu"]["com2_base"]
         self.uart = Uart16550(self.sched, self.events, clock_hz=plat["cpu"]["com2_clock_hz"],
                               on_rx_char=self._rx_char)
+        self.out_dir = out_dir
         trace_on = cfg.trace and out_dir is not None
         self.bus_trace = BusTrace(out_dir / f"bus.{cfg.bus_format}" if trace_on else None)
         self.serial_log = SerialLog(out_dir / "serial.log") if trace_on else None
@@ -192,7 +193,8 @@ class ControllerHost:
             try:
                 draw()
             except Exception as exc:           # noqa: BLE001 -- a plot must not lose the run
-                self.events({"kind": "plot-failed", "what": str(exc)[:200]})
+                what = str(exc).replace(str(self.out_dir), "OUT") if self.out_dir else str(exc)
+                self.events({"kind": "plot-failed", "what": what[:200]})   # not where OUT is
         self.bb.at_end = []
 
 

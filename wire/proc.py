@@ -1,8 +1,10 @@
 """One process of a run: `python -m wire.proc <name> --config <run>/.parts/config.json --fd ...`.
 
 Each process hosts one `wire.hosts` host and runs that host's loop (beside it, in its file) on
-its inherited channels, speaking the frames of `wire.messages`. It ends on STOP, on SIGTERM, or when a neighbour's channel closes
-(exit status 3: "peer lost"), always writing its files and its `.parts/<name>.*` first.
+its inherited channels, speaking the frames of `wire.messages`. It ends on STOP, on SIGTERM (or
+another of ENDING_SIGNALS: exit 128 + n), or when a neighbour's channel closes (exit status 3:
+"peer lost"), always writing its files and its `.parts/<name>.*` first. It reports its virtual
+time and what it waits for in `.parts/progress` for the launcher's watchdog.
 """
 from __future__ import annotations
 

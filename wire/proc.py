@@ -65,7 +65,9 @@ def main(argv=None) -> int:
     except SystemExit as exc:
         code = exc.code if isinstance(exc.code, int) else 1
     finally:
-        # The host's traces are flushed (into the bus monitor too) before any channel closes.
+        # Held from here: a second signal must not cut the record short. The host's traces are
+        # flushed (into the bus monitor too) before any channel closes.
+        signal.pthread_sigmask(signal.SIG_BLOCK, ENDING_SIGNALS)
         if host is not None:
             finish(host, out, parts, args.name, monitor)
         if monitor is not None:
@@ -128,8 +130,6 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
 
 def finish(host, out: Path, parts: Path, name: str, monitor=None) -> None:
     """Write the host's files and its part of the run's events and statistics."""
-    for sig in ENDING_SIGNALS:
-        signal.signal(sig, signal.SIG_IGN)
     host.write_files(out)
     if getattr(host, "pins", None) is not None and host.pins.enabled:
         host.pins.save(parts / f"{name}.pins")

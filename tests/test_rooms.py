@@ -102,3 +102,15 @@ def test_missing_wall_and_bad_toml(tmp_path):
 def test_unknown_room_name():
     with pytest.raises(RoomError, match=r"no-such-room: ROOM: not a shipped room \(corridor-door"):
         load_room("no-such-room")
+
+
+def test_a_wall_or_obstacle_without_a_material_is_rough_as_the_thesiss_walls(tmp_path):
+    """INTERFACES §3: rough (painted plaster) is the default; smooth only when asked."""
+    from world.room import load_room
+    f = tmp_path / "plain.toml"
+    f.write_text('name = "plain"\n[robot]\nstart = [1.0, 1.0, 0.0]\n[[wall]]\npoints = [[0, 0], [3, 0], [3, 2], [0, 2]]\n'
+                 'closed = true\n[[wall]]\npoints = [[2, 0], [2, 1]]\nmaterial = "smooth"\n'
+                 '[[obstacle]]\nshape = "circle"\ncentre = [1.5, 1.5]\nradius = 0.1\n')
+    room = load_room(str(f))
+    assert [w.material for w in room.walls] == ["rough"] * 4 + ["smooth"]     # faces
+    assert room.obstacles[0].material == "rough"

@@ -28,7 +28,8 @@ def room_file(tmp_path, walls: str, name: str = "t"):
     return load_room(str(f))
 
 
-BOX = '[[wall]]\npoints = [[0, 0], [{w}, 0], [{w}, {h}], [0, {h}]]\nclosed = true\n'
+# specular (smooth) walls: these tests are about the mirror physics (rough is the default)
+BOX = '[[wall]]\npoints = [[0, 0], [{w}, 0], [{w}, {h}], [0, {h}]]\nclosed = true\nmaterial = "smooth"\n'
 
 
 def firmware_inches(delay_ns: int) -> int:
@@ -122,7 +123,7 @@ def test_wall_at_40_deg_incidence(tmp_path, perp, direct_expected):
 
 
 def test_crosstalk_via_a_wall_reaches_the_other_receiver(tmp_path):
-    room = room_file(tmp_path, '[[wall]]\npoints = [[0, 3], [6, 3]]\n')
+    room = room_file(tmp_path, '[[wall]]\npoints = [[0, 3], [6, 3]]\nmaterial = "smooth"\n')
     ac = SonarAcoustics(room, World(room, seed=1).cfg, seed=1)
     a = (2, 1.0, 2.0, math.radians(45))          # facing up-right at the wall, 45 deg off its normal
     b = (5, 3.0, 2.0, math.radians(135))         # facing up-left: a's mirror path lands on b
@@ -134,7 +135,7 @@ def test_crosstalk_via_a_wall_reaches_the_other_receiver(tmp_path):
 
 
 def test_edge_echo_is_weak_and_short_range(tmp_path):
-    room = room_file(tmp_path, BOX.format(w=6, h=6) + '[[wall]]\npoints = [[2, 0], [2, 1.5]]\n')
+    room = room_file(tmp_path, BOX.format(w=6, h=6) + '[[wall]]\npoints = [[2, 0], [2, 1.5]]\nmaterial = "smooth"\n')
     ac = SonarAcoustics(room, World(room, seed=1).cfg, seed=1)
     edge = (2.0, 1.5)
     near = (2, 1.7, 1.55, 0.0)

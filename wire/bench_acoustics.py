@@ -47,9 +47,11 @@ def hall_toml(n_walls: int, posts: int = 2) -> str:
             out += ["[[obstacle]]", 'shape = "box"', f"centre = [{x}, {y}]", "size = [0.6, 0.4]",
                     f"angle = {(i * 37) % 90}", f'material = "{mat}"']
         elif i < boxes + partitions:
-            out += ["[[wall]]", f"points = [[{x - 0.4}, {y - 0.3}], [{x + 0.4}, {y + 0.3}]]"]
+            out += ["[[wall]]", f"points = [[{x - 0.4}, {y - 0.3}], [{x + 0.4}, {y + 0.3}]]",
+                    'material = "smooth"']              # glass partitions (named: rough is the default)
         else:
-            out += ["[[obstacle]]", 'shape = "circle"', f"centre = [{x}, {y}]", "radius = 0.1"]
+            out += ["[[obstacle]]", 'shape = "circle"', f"centre = [{x}, {y}]", "radius = 0.1",
+                    'material = "smooth"']
     return "\n".join(out) + "\n"
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 
 ROOMS_DIR = Path(__file__).with_name("rooms")
 MATERIALS = ("smooth", "rough", "absorbent")
+DEFAULT_MATERIAL = "rough"      # the thesis's walls (painted plaster, boards); INTERFACES §3
 INCH = 0.0254
 ROBOT_RADIUS_M = 0.15          # the 30 cm base plate (thesis 3.2)
 COORD_LIMIT_M = 1000.0         # |x|, |y| of any point: far beyond any room, far below overflow
@@ -210,7 +211,7 @@ class _Parser:
         return (self.coord(v[0], key), self.coord(v[1], key))
 
     def material(self, table: dict, key: str) -> str:
-        m = table.get("material", "smooth")
+        m = table.get("material", DEFAULT_MATERIAL)
         if m not in MATERIALS:
             self.fail(key, f"unknown material {_shown(m)} (expected one of {', '.join(MATERIALS)})")
         return m

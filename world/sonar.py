@@ -267,6 +267,14 @@ class ReferenceAcoustics:
         mono = np.all(pt[kk] == pr[kk], axis=1)
         one = ~mono | (w1 < w2)
         kk, w1, w2 = kk[one], w1[one], w2[one]
+        pos, neg = self._facing
+        return self._two_bounce(pt, ft, pr, fr, slot, kk, w1, w2,
+                                lambda i, j: (pos[i, j], neg[i, j]))
+
+    def _two_bounce(self, pt, ft, pr, fr, slot, kk, w1, w2, facing):
+        """The face-pair paths transmitter -> face w1 -> face w2 -> receiver (rows kk of the
+        ping): image geometry, the sides the sound uses, `facing(i, j)` = the (pos, neg) facing
+        table at the pairs, and their levels."""
         a1, n1, e1 = self.a[w1], self.n[w1], self.e[w1]
         a2, n2, e2 = self.a[w2], self.n[w2], self.e[w2]
         p0, q0 = pt[kk], pr[kk]
@@ -300,10 +308,11 @@ class ReferenceAcoustics:
         # part of each face lies strictly on the other's side that the sound uses. Without this a
         # convex corner gets a degenerate "retro-reflection" through its vertex at the vertex
         # range, which a convex edge does not give (it only diffracts weakly: _edges)
-        pos, neg = self._facing
         s1 = d1 > 0
         s2 = ((q0 - a2) * n2).sum(-1) > 0
-        ok &= np.where(s1, pos[w1, w2], neg[w1, w2]) & np.where(s2, pos[w2, w1], neg[w2, w1])
+        pos12, neg12 = facing(w1, w2)
+        pos21, neg21 = facing(w2, w1)
+        ok &= np.where(s1, pos12, neg12) & np.where(s2, pos21, neg21)
         idx = np.nonzero(ok)[0]
         if len(idx) == 0:
             return []
@@ -806,44 +815,7 @@ class SonarAcoustics(ReferenceAcoustics):
         if rows is None or len(rows[0]) == 0:
             return []
         kk, w1, w2 = rows
-        a1, n1, e1 = self.a[w1], self.n[w1], self.e[w1]
-        a2, n2, e2 = self.a[w2], self.n[w2], self.e[w2]
-        p0, q0 = pt[kk], pr[kk]
-        d1 = ((p0 - a1) * n1).sum(-1)
-        im1 = p0 - 2 * d1[:, None] * n1
-        d2 = ((im1 - a2) * n2).sum(-1)
-        im2 = im1 - 2 * d2[:, None] * n2
-        dd = q0 - im2
-        den = _cross(dd, e2)
-        ok = np.abs(den) > 1e-12
-        den = np.where(ok, den, 1.0)
-        t2 = _cross(a2 - im2, e2) / den
-        u2 = _cross(a2 - im2, dd) / den
-        ok &= (u2 >= -EPS) & (u2 <= 1 + EPS) & (t2 > 0) & (t2 < 1)
-        p2 = im2 + t2[:, None] * dd
-        de = p2 - im1
-        den1 = _cross(de, e1)
-        ok &= np.abs(den1) > 1e-12
-        den1 = np.where(np.abs(den1) > 1e-12, den1, 1.0)
-        t1 = _cross(a1 - im1, e1) / den1
-        u1 = _cross(a1 - im1, de) / den1
-        ok &= (u1 >= -EPS) & (u1 <= 1 + EPS) & (t1 > 0) & (t1 < 1 + EPS)
-        p1 = im1 + t1[:, None] * de
-        ok &= (np.abs(d1) > EPS) & (d1 * ((p2 - a1) * n1).sum(-1) >= -EPS)
-        ok &= ((p1 - a2) * n2).sum(-1) * ((q0 - a2) * n2).sum(-1) >= -EPS
-        s1 = d1 > 0
-        s2 = ((q0 - a2) * n2).sum(-1) > 0
-        pos12, neg12 = self._facing_pairs(w1, w2)
-        pos21, neg21 = self._facing_pairs(w2, w1)
-        ok &= np.where(s1, pos12, neg12) & np.where(s2, pos21, neg21)
-        idx = np.nonzero(ok)[0]
-        if len(idx) == 0:
-            return []
-        kk, w1, w2, p1, p2 = kk[idx], w1[idx], w2[idx], p1[idx], p2[idx]
-        path = np.linalg.norm(dd[idx], axis=1)
-        level = (self.pattern(pt[kk], ft[kk], p1) + self.pattern(pr[kk], fr[kk], p2)
-                 + self.refl[w1] + self.refl[w2])
-        return [(slot[kk], path, level, [(pt[kk], p1), (p1, p2), (p2, pr[kk])])]
+        return self._two_bounce(pt, ft, pr, fr, slot, kk, w1, w2, self._facing_pairs)
 
     def _edges(self, pt, ft, pr, fr, slot):
         if self._dense("_edges"):

@@ -79,3 +79,13 @@ def serve_bus_quantum(host, bus: Channel) -> bytes:
         status = serve(bus, bus.recv())
         if status is not None:
             return status
+
+
+def ticks(tick: Channel, progress):
+    """The world's TICKs as (t0, t1, payload), until its STOP (the ticked boards' loops)."""
+    while True:
+        progress.waiting("world TICK")
+        msg = tick.recv()
+        if msg[:1] == m.STOP:
+            return
+        yield m.parse_tick(msg)

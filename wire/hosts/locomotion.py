@@ -7,7 +7,7 @@ from __future__ import annotations
 
 from wire import messages as m
 from wire.channel import Channel
-from wire.hosts.board import BoardHost, serve_bus_quantum
+from wire.hosts.board import BoardHost, serve_bus_quantum, ticks
 from wire.progress import NoProgress
 from wire.sched import MS
 
@@ -178,12 +178,7 @@ def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel, progress=N
     """Per quantum: the world's TICK (encoder counts), the controller's cycles up to its END
     (usually already waiting: the controller runs ahead), then DONE with PWM/SIGN and the
     controller's status for the world."""
-    while True:
-        progress.waiting("world TICK")
-        msg = tick.recv()
-        if msg[:1] == m.STOP:
-            return
-        t0, t1, encoders = m.parse_tick(msg)
+    for t0, t1, encoders in ticks(tick, progress):
         host.begin(t0, encoders)
         progress.at(t0, "controller END")
         status = serve_bus_quantum(host, bus)

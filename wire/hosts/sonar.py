@@ -13,6 +13,7 @@ from wire import messages as m
 from wire.channel import Channel
 from wire.events import EventSink
 from wire.faults import FaultSet
+from wire.hosts.board import ticks
 from wire.progress import NoProgress
 from wire.sched import Scheduler
 from wire.vcd import PinLog
@@ -122,12 +123,7 @@ class SonarHost:
 def run_sonar(host: SonarHost, tick: Channel, frames: Channel, progress=NoProgress()) -> None:
     """Answer each TICK: run the quantum, FRAMES to the controller first (it may be waiting for
     them), then DONE with the next event time to the world, until the world says STOP."""
-    while True:
-        progress.waiting("world TICK")
-        msg = tick.recv()
-        if msg[:1] == m.STOP:
-            return
-        t0, t1, _ = m.parse_tick(msg)
+    for t0, t1, _ in ticks(tick, progress):
         progress.at(t0, "running")
         host.run(t0, t1)
         done = host.done()

@@ -64,16 +64,20 @@ def unpack_json(data: bytes):
     return json.loads(data) if data else None
 
 
-_COUNTS_RUN: dict[int, struct.Struct] = {}
+_RUNS: dict[tuple[str, int], struct.Struct] = {}
+
+
+def _run_of(record: str, n: int) -> struct.Struct:
+    """The Struct of n records of one format (e.g. "qq"), made once per (format, n)."""
+    fmt = _RUNS.get((record, n))
+    if fmt is None:
+        fmt = _RUNS[record, n] = struct.Struct("<" + record * n)
+    return fmt
 
 
 def pack_counts(counts) -> bytes:
-    """COUNTS for each (left, right) pair, one struct call per length."""
-    n = len(counts)
-    fmt = _COUNTS_RUN.get(n)
-    if fmt is None:
-        fmt = _COUNTS_RUN[n] = struct.Struct("<" + "qq" * n)
-    return fmt.pack(*[c for pair in counts for c in pair])
+    """COUNTS for each (left, right) pair, in one struct call."""
+    return _run_of("qq", len(counts)).pack(*[c for pair in counts for c in pair])
 
 
 def ldr_query(t: int) -> bytes:
@@ -110,16 +114,10 @@ def split_sonar_done(payload: bytes) -> tuple[int | None, list[tuple[int, int, i
     return (None if nxt < 0 else nxt), unpack_frames(payload[NEXT.size:])
 
 
-_WRITES: dict[int, struct.Struct] = {}
-
-
 def pack_writes(cycles) -> bytes:
-    """W records for (address, value, t) cycles, one struct call per burst length."""
-    n = len(cycles)
-    fmt = _WRITES.get(n)
-    if fmt is None:
-        fmt = _WRITES[n] = struct.Struct("<" + "BBHq" * n)
-    return fmt.pack(*[x for address, value, t in cycles for x in (CYCLE_WRITE, value, address, t)])
+    """W records for (address, value, t) cycles, in one struct call."""
+    return _run_of("BBHq", len(cycles)).pack(
+        *[x for address, value, t in cycles for x in (CYCLE_WRITE, value, address, t)])
 
 
 def end_quantum(t1: int, status: bytes = b"") -> bytes:

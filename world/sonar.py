@@ -545,9 +545,25 @@ class ReferenceAcoustics:
     # -- the ping
     def echoes(self, sensors: list[tuple[int, float, float, float]]) -> list[list[int]]:
         """sensors: (index, x, y, facing rad) of each fired transducer; echo delays (ns) per receiver."""
-        n = len(sensors)
-        if n == 0:
+        if not sensors:
             return []
+        found = self._paths(sensors)
+        keeps = []
+        for _, _, (code, path, level, legs) in found:
+            keep = self._audible(path, level)
+            if legs and keep.any():
+                idx = np.nonzero(keep)[0]
+                blocked = np.zeros(len(idx), dtype=bool)
+                for p, q in legs:
+                    blocked |= self.blocked(p[idx], q[idx])
+                keep[idx[blocked]] = False
+            keeps.append(keep)
+        return self._heard(sensors, found, keeps)
+
+    def _paths(self, sensors) -> list[tuple[bool, bool, tuple]]:
+        """Every path kind's candidates for these transducers: (is_floor, first_order, (code,
+        path, level, legs)); code = receiver + n * sender."""
+        n = len(sensors)
         pos = np.array([[s[1], s[2]] for s in sensors], dtype=float)
         face = np.array([[math.cos(s[3]), math.sin(s[3])] for s in sensors], dtype=float)
         ti, ri = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
@@ -559,16 +575,17 @@ class ReferenceAcoustics:
             first_order = kind in (self._plane, self._edges, self._cylinders, self._diffuse)
             found.extend((False, first_order, c) for c in kind(*args))
         found.extend((True, False, c) for c in self._floor(*args))
-        sigma = self.cfg["sonar_amp_sigma_db"]
+        return found
+
+    def _audible(self, path, level) -> np.ndarray:
+        """The paths whose level can reach the threshold at their range (5 sigma of noise, 1 dB)."""
+        return level > threshold_db(path / 2) - 5 * self.cfg["sonar_amp_sigma_db"] - 1.0
+
+    def _heard(self, sensors, found, keeps) -> list[list[int]]:
+        """The kept paths (with their close-range multiples), detected per receiver."""
+        n = len(sensors)
         slots, paths, levels, floor = [], [], [], []
-        for is_floor, first_order, (code, path, level, legs) in found:
-            keep = level > threshold_db(path / 2) - 5 * sigma - 1.0
-            if legs and keep.any():
-                idx = np.nonzero(keep)[0]
-                blocked = np.zeros(len(idx), dtype=bool)
-                for p, q in legs:
-                    blocked |= self.blocked(p[idx], q[idx])
-                keep[idx[blocked]] = False
+        for (is_floor, first_order, (code, path, level, _)), keep in zip(found, keeps):
             code, path, level = code[keep], path[keep], level[keep]
             if first_order:
                 code, path, level = self._multiples(code % n == code // n, code, path, level)
@@ -1021,24 +1038,12 @@ class SonarAcoustics(ReferenceAcoustics):
             self._reached.clear()
 
     def _ping(self, sensors) -> list[list[int]]:
-        n = len(sensors)
-        if n == 0:
+        if not sensors:
             return []
-        pos = np.array([[s[1], s[2]] for s in sensors], dtype=float)
-        face = np.array([[math.cos(s[3]), math.sin(s[3])] for s in sensors], dtype=float)
-        ti, ri = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-        ti, ri = ti.ravel(), ri.ravel()
-        args = (pos[ti], face[ti], pos[ri], face[ri], ri + n * ti)
-        found = []
-        for kind in (self._plane, self._corner, self._edges, self._cylinders, self._wall_cylinders,
-                     self._diffuse, self._wall_wall_cylinders):
-            first_order = kind in (self._plane, self._edges, self._cylinders, self._diffuse)
-            found.extend((False, first_order, c) for c in kind(*args))
-        found.extend((True, False, c) for c in self._floor(*args))
-        sigma = self.cfg["sonar_amp_sigma_db"]
+        found = self._paths(sensors)
         keeps, tested, ps, qs = [], [], [], []
         for _, _, (code, path, level, legs) in found:
-            keep = level > threshold_db(path / 2) - 5 * sigma - 1.0
+            keep = self._audible(path, level)
             keeps.append(keep)
             if legs and keep.any():
                 idx = np.nonzero(keep)[0]
@@ -1053,18 +1058,7 @@ class SonarAcoustics(ReferenceAcoustics):
                 blocked = hit[at:at + m * nlegs].reshape(nlegs, m).any(axis=0)
                 at += m * nlegs
                 keeps[g][idx[blocked]] = False
-        slots, paths, levels, floor = [], [], [], []
-        for (is_floor, first_order, (code, path, level, _)), keep in zip(found, keeps):
-            code, path, level = code[keep], path[keep], level[keep]
-            if first_order:
-                code, path, level = self._multiples(code % n == code // n, code, path, level)
-            slots.append(code % n)
-            paths.append(path)
-            levels.append(level)
-            floor.append(np.full(len(path), is_floor))
-        slot, path, level, floor = (np.concatenate(x) for x in (slots, paths, levels, floor))
-        return [self._detect(sensors[s][0], path[slot == s], level[slot == s], floor[slot == s])
-                for s in range(n)]
+        return self._heard(sensors, found, keeps)
 
     def blocked(self, p: np.ndarray, q: np.ndarray) -> np.ndarray:
         """The reference's test, of each leg against the faces whose box meets the leg's only."""

@@ -36,7 +36,7 @@ def test_a_stuck_ad_line_of_the_left_chip_fails_its_round_trip(tmp_path):
         p.wait(timeout=10)
     out = r.stdout
     assert r.returncode == 1, out
-    failed = [line.split("::")[1] for line in out.splitlines() if line.startswith("FAILED")]
+    failed = [line.split("::")[1].split(" - ")[0] for line in out.splitlines() if line.startswith("FAILED")]
     assert failed == ["test_an_hctl_register_reads_back_what_the_listing_wrote[left]"], out
     assert "1 failed, 2 passed" in out, out       # the right chip (port B); the 8255 latch test reads
     for wrote, got in (("AA", "AB"), ("00", "01")):  # the latch, not the shorted net (8255A mode 0)

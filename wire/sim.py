@@ -341,8 +341,10 @@ def main(argv=None) -> int:
     wall0 = time.monotonic()
     print(f"run directory: {out}")
     launcher.spawn()
-    # matplotlib takes ~1.5 s to import: the idle launcher does it while the run runs
-    threading.Thread(target=importlib.import_module, args=("world.plot",), daemon=True).start()
+    # matplotlib takes ~1.5 s of CPU to import: the idle launcher does it while the run runs,
+    # once the processes are up (on two cores it would otherwise slow their start-up)
+    threading.Thread(target=import_when_running, args=(launcher.parts / "progress", "world.plot"),
+                     daemon=True).start()
     print(f"sonar line: {launcher.line_path}")
     print(f"sonar monitor: {launcher.monitor_path}")
     if cfg.trace:
@@ -382,6 +384,19 @@ def main(argv=None) -> int:
     shutil.rmtree(launcher.parts, ignore_errors=True)
     print_result(summary, out)
     return 0 if outcome[0] in ("success", "until") else 1
+
+
+def import_when_running(progress_file: Path, module: str, wait_s: float = 5.0) -> None:
+    """Import `module` once the world has stepped its first quantum (or after `wait_s`)."""
+    deadline = time.monotonic() + wait_s
+    while time.monotonic() < deadline:
+        try:
+            if progress.read(progress_file)["world"]["beats"]:
+                break
+        except (OSError, ValueError):
+            pass
+        time.sleep(0.02)
+    importlib.import_module(module)
 
 
 def print_result(s: dict, out: Path) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from wire import progress
 from wire.config import RunConfig
 from wire.rundir import live_pids
 
@@ -44,10 +45,12 @@ def killed_launcher(tmp_path_factory):
     p = subprocess.Popen([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=600",
                           "SEED=3", "VCD=1", f"OUT={out}"], cwd=ROOT, stdout=subprocess.PIPE,
                          stderr=subprocess.DEVNULL, text=True)
-    for line in p.stdout:                         # the processes are up once the monitor is printed
+    for line in p.stdout:                         # the processes are started once the monitor is printed
         if line.startswith("sonar monitor:"):
             break
-    time.sleep(4)
+    # and built once the world has stepped (on a loaded machine that can take a while)
+    assert wait_until(lambda: progress.read(out / ".parts" / "progress")["world"]["beats"], 120)
+    time.sleep(2)
     p.send_signal(signal.SIGKILL)
     p.wait()
     p.stdout.close()

@@ -5,9 +5,10 @@
 * whole runs with five processes, `wander` (empty) and `map` (thesis-fig81), 60 virtual s at
   SPEED=0, tracing full (bus, serial and wires.vcd), on (the default) and off: wall s from
   command to exit, real-time factor, CPU ms per virtual second and peak RSS of each process,
-  bus cycles per wall second, sonar bytes;
+  bus cycles per wall second, sonar bytes; the map run at trace off once more with AFFINITY=off
+  (the kernel placing the processes), beside the default placement (wire/affinity.py);
 * the same missions in one process (wire/inproc.py), tracing off;
-* start-up: a run of one quantum, command to exit;
+* start-up: a run of one quantum, command to its first quantum and command to exit;
 * ISA cycles to a locomotion-board process: posted writes per second, read round trip;
 * the acoustics cost per ping in rooms of 4, 40 and 400 wall faces (wire/bench_acoustics.py).
 Prints a table and writes bench.json.
@@ -46,20 +47,21 @@ def calibration() -> dict:
     return {"loop_1e6_ms": round(best * 1000, 1)}
 
 
-def run_sim(mission: str, room: str, until: float, trace: str) -> dict:
+def run_sim(mission: str, room: str, until: float, trace: str, affinity: str = "auto") -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench-{mission}-") as tmp:     # nothing left in /tmp
-        return _run_sim_in(Path(tmp) / "run", mission, room, until, trace)
+        return _run_sim_in(Path(tmp) / "run", mission, room, until, trace, affinity)
 
 
-def _run_sim_in(out: Path, mission: str, room: str, until: float, trace: str) -> dict:
+def _run_sim_in(out: Path, mission: str, room: str, until: float, trace: str, affinity: str) -> dict:
     cmd = [sys.executable, "-m", "wire.sim", f"MISSION={mission}", f"ROOM={room}", f"UNTIL={until}",
-           "SEED=1", f"OUT={out}", *TRACES[trace]]
+           "SEED=1", f"OUT={out}", f"AFFINITY={affinity}", *TRACES[trace]]
     t0 = time.perf_counter()
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t0                 # command to exit, start-up included
     s = json.loads((out / "summary.json").read_text())
     vs = s["virtual_seconds"]
-    return {"mission": mission, "trace": trace, "virtual_s": vs, "wall_s": round(wall, 2),
+    return {"mission": mission, "trace": trace, "affinity": affinity, "virtual_s": vs, "wall_s": round(wall, 2),
+            "start_up_s": s.get("start_up_seconds"), "quanta_rtf": s.get("quanta_rtf"),
             "rtf": round(vs / wall, 1), "run_wall_s": s["wall_seconds"],
             "bus_cycles_per_wall_s": round(s["bus"]["cycles"] / wall), "sonar_bytes": s["sonar"]["bytes"],
             "outcome": s["outcome"],
@@ -79,8 +81,9 @@ def in_process(mission: str, room: str, until: float) -> dict:
 
 def start_up() -> dict:
     """One quantum of wander, tracing off: what a run costs before and after its work."""
-    walls = [run_sim("wander", "empty", 0.005, "off")["wall_s"] for _ in range(3)]
-    return {"one_quantum_run_wall_s": min(walls)}
+    runs = [run_sim("wander", "empty", 0.005, "off") for _ in range(3)]
+    return {"one_quantum_run_wall_s": min(r["wall_s"] for r in runs),
+            "command_to_first_quantum_s": min(r["start_up_s"] for r in runs)}
 
 
 def _board_server(fd: int, parent_fd: int) -> None:
@@ -149,6 +152,8 @@ def main() -> int:
         for trace in TRACES:
             results["runs"].append(run_sim(mission, room, until, trace))
         results["in_process"].append(in_process(mission, room, until))
+    # the same map run with the kernel placing the processes (wire/affinity.py): what AFFINITY buys
+    results["runs"].append(run_sim("map", "thesis-fig81", 60, "off", affinity="off"))
     results["calibration_after"] = calibration()
     print_table(results)
     Path("bench.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -159,16 +164,18 @@ def main() -> int:
 def print_table(r: dict) -> None:
     cal = r["calibration"]["loop_1e6_ms"], r["calibration_after"]["loop_1e6_ms"]
     print(f"calibration: 1e6-iteration loop {cal[0]} ms before, {cal[1]} ms after ({r['cpus']} CPUs)")
-    print(f"{'mission':<8} {'trace':<5} {'virt s':>6} {'wall s':>7} {'rtf':>6} {'cycles/s':>9} "
-          f"{'sonar B':>7}  CPU ms/vs (world/sonar/loco/light/ctl)  peak RSS MB")
+    print(f"{'mission':<8} {'trace':<5} {'AFFINITY':<8} {'virt s':>6} {'wall s':>7} {'rtf':>6} "
+          f"{'quanta':>6} {'cycles/s':>9} {'sonar B':>7}  CPU ms/vs (world/sonar/loco/light/ctl)  peak RSS MB")
     for run in r["runs"]:
         cpu = "/".join(f"{v:g}" for v in run["cpu_ms_per_vs"].values())
         rss = "/".join(f"{(v or 0) / 1024:.0f}" for v in run["peak_rss_kb"].values())
-        print(f"{run['mission']:<8} {run['trace']:<5} {run['virtual_s']:>6.0f} {run['wall_s']:>7.2f} "
-              f"{run['rtf']:>6} {run['bus_cycles_per_wall_s']:>9} {run['sonar_bytes']:>7}  {cpu:<38} {rss}")
+        print(f"{run['mission']:<8} {run['trace']:<5} {run['affinity']:<8} {run['virtual_s']:>6.0f} "
+              f"{run['wall_s']:>7.2f} {run['rtf']:>6} {run['quanta_rtf'] or 0:>6.1f} "
+              f"{run['bus_cycles_per_wall_s']:>9} {run['sonar_bytes']:>7}  {cpu:<38} {rss}")
     for run in r["in_process"]:
         print(f"in one process: {run['mission']} {run['virtual_s']:.0f} s in {run['wall_s']} s = {run['rtf']}x")
-    print(f"start-up: a one-quantum run takes {r['start_up']['one_quantum_run_wall_s']} s, command to exit")
+    print(f"start-up: command to the first quantum {r['start_up']['command_to_first_quantum_s']} s; "
+          f"a one-quantum run takes {r['start_up']['one_quantum_run_wall_s']} s, command to exit")
     isa = r["isa"]
     print(f"ISA to a locomotion-board process: read round trip median {isa['read_median_us']} µs, "
           f"p99 {isa['read_p99_us']} µs; posted writes {isa['writes_per_s']}/s ({isa['write_us']} µs each)")

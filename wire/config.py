@@ -63,6 +63,7 @@ class RunConfig:
     vcd: bool = False                     # wires.vcd (VCD=1; with tracing on)
     bus_format: str = "asc"
     watchdog_s: float = 30.0              # the launcher ends a run no process advances in (wall s)
+    affinity: str = "auto"                # CPU placement of the processes (wire/affinity.py)
     extra: dict = field(default_factory=dict)
 
     @property
@@ -200,6 +201,11 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         cfg.speed = speed_factor("SPEED", v["SPEED"])
     if v.get("WATCHDOG"):
         cfg.watchdog_s = finite_number("WATCHDOG", v["WATCHDOG"], 1.0, 86400.0, "(wall seconds)")
+    if v.get("AFFINITY"):
+        from wire.affinity import MODES
+        if v["AFFINITY"] not in MODES:
+            raise ConfigError(f"AFFINITY={_q(v['AFFINITY'])}: must be {' or '.join(MODES)}")
+        cfg.affinity = v["AFFINITY"]
     if v.get("START"):
         cfg.start = parse_floats("START", v["START"], 3, "x,y,heading_deg (metres, degrees)", POSE)
     if v.get("SENSOR7"):

@@ -23,7 +23,7 @@ import time
 import tty
 from pathlib import Path
 
-from wire import progress
+from wire import affinity, progress
 from wire.channel import Channel
 from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
@@ -40,7 +40,8 @@ NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"
 PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at to show itself
 CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
-             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG"]
+             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG",
+             "AFFINITY"]
 
 
 HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
@@ -54,6 +55,8 @@ HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Run
     ("OUT", "run directory, created fresh and 0700", "runs/<UTC time>-<mission>"),
     ("OVERWRITE", "1 empties an earlier run's OUT first", "0"),
     ("WATCHDOG", "wall seconds (1..86400) with no process advancing that end the run", "30"),
+    ("AFFINITY", "auto puts the world and the locomotion board on one CPU, the rest on the "
+                 "others; off leaves placement to the kernel (speed only)", "auto"),
     ("START", "x,y,heading_deg start pose (m, degrees, 0 = +x, CCW)", "the room's own"),
     ("MAP", "location.map to load (navigate)", "the newest runs/*-map/location.map"),
     ("DEST", "destination node (navigate), 0-based as location.map", "2"),
@@ -126,6 +129,7 @@ class Launcher:
         self.exit_order: list[str] = []
         self.interrupted = None
         self.peak_rss_kb: dict[str, int] = {}
+        self.placement: dict[str, list[int]] = {}    # CPUs of each placed process (AFFINITY)
         self.cpu_s: dict[str, float] = {}
         self.watchdog = Watchdog(self.parts / "progress",
                                  limit_for(cfg.speed, cfg.quantum_ns, cfg.watchdog_s))
@@ -168,6 +172,14 @@ class Launcher:
             ch.close()
         for fd in (line_m, line_s, mon_m, mon_s):
             os.close(fd)
+
+    def place(self) -> None:
+        """Pin the processes to CPUs (AFFINITY), once they are built: while they import and
+        build, all of them may use every CPU."""
+        plan = affinity.plan(self.cfg.affinity, affinity.allowed_cpus(), os.getpid())
+        for name, cpus in plan.items():
+            if affinity.place(self.procs[name].pid, cpus):
+                self.placement[name] = sorted(cpus)
 
     def supervise(self) -> str | None:
         """Wait for every process (woken by its exit, a signal or the watchdog's second);
@@ -341,10 +353,7 @@ def main(argv=None) -> int:
     wall0 = time.monotonic()
     print(f"run directory: {out}")
     launcher.spawn()
-    # matplotlib takes ~1.5 s of CPU to import: the idle launcher does it while the run runs,
-    # once the processes are up (on two cores it would otherwise slow their start-up)
-    threading.Thread(target=import_when_running, args=(launcher.parts / "progress", "world.plot"),
-                     daemon=True).start()
+    threading.Thread(target=after_start_up, args=(launcher,), daemon=True).start()
     print(f"sonar line: {launcher.line_path}")
     print(f"sonar monitor: {launcher.monitor_path}")
     if cfg.trace:
@@ -375,6 +384,7 @@ def main(argv=None) -> int:
         print(f"sim: trajectory.png not drawn: {exc}", file=sys.stderr)
     summary = build_summary(cfg, room.name, stats, processes, outcome, virtual_ns, wall, out, protocol)
     summary.update(given(argv))
+    summary["cpu_placement"] = launcher.placement
     if wstats.get("first_quantum_at"):          # command to the world's first quantum
         summary["start_up_seconds"] = round(wstats["first_quantum_at"] - command_started_at(), 3)
     if wstats.get("loop_wall_s"):               # the quanta alone: what SPEED paces
@@ -386,17 +396,20 @@ def main(argv=None) -> int:
     return 0 if outcome[0] in ("success", "until") else 1
 
 
-def import_when_running(progress_file: Path, module: str, wait_s: float = 5.0) -> None:
-    """Import `module` once the world has stepped its first quantum (or after `wait_s`)."""
+def after_start_up(launcher: Launcher, wait_s: float = 5.0) -> None:
+    """Once the world has stepped its first quantum (or after `wait_s`): the processes placed on
+    their CPUs, and matplotlib imported for the end-of-run pictures (~1.5 s of CPU, which the idle
+    launcher spends while the run runs; during the start-up it would slow the processes')."""
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline:
         try:
-            if progress.read(progress_file)["world"]["beats"]:
+            if progress.read(launcher.parts / "progress")["world"]["beats"]:
                 break
         except (OSError, ValueError):
             pass
         time.sleep(0.02)
-    importlib.import_module(module)
+    launcher.place()
+    importlib.import_module("world.plot")
 
 
 def print_result(s: dict, out: Path) -> None:

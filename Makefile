@@ -7,14 +7,14 @@ STAMP  := $(VENV)/.installed
 # make sim forwards the known variables (from the command line or the environment) and every other
 # command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
 # ones instead of make dropping it. Values are passed unexpanded and single-quoted (OUT with spaces).
-SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG
+SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG PARAMS
 MAKE_VARS := PYTHON SONAR_PORT BUS MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
 CMDLINE_VARS = $(foreach v,$(.VARIABLES),$(if $(filter command line,$(origin $(v))),$(v)))
 shell_quote = '$(subst ','\'',$(1))'
 SIM_ARGS = $(strip $(foreach v,$(filter-out $(CMDLINE_VARS),$(SIM_VARS)),$(if $(value $(v)),$(call shell_quote,$(v)=$(value $(v))))) \
            $(foreach v,$(filter-out $(MAKE_VARS),$(CMDLINE_VARS)),$(call shell_quote,$(v)=$(value $(v)))))
 
-.PHONY: sim test conformance bench clean
+.PHONY: sim test conformance bench campaign clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -40,3 +40,9 @@ bench: $(STAMP)
 
 clean:
 	rm -rf runs bench.json
+
+# CAMPAIGN=<file or shipped name> (wire/campaigns/); DASK_SCHEDULER=tcp://host:port uses a running
+# cluster instead of a LocalCluster; WORKERS=n sizes the LocalCluster (default: the cores)
+campaign: $(STAMP)
+	@test -n "$(CAMPAIGN)" || { echo "make campaign: CAMPAIGN=<campaign file> is required (e.g. CAMPAIGN=fig81-line-noise-slip)" >&2; exit 2; }
+	$(PY) -m wire.campaign $(call shell_quote,$(CAMPAIGN)) $(if $(WORKERS),--workers $(call shell_quote,$(WORKERS)))

@@ -4,7 +4,8 @@ Bad input raises `ConfigError` with one line naming the variable and the accepte
 launcher prints it and exits 2 before any process starts). Every number must parse, be finite and
 lie in its range: SEED 0..2**32-1, UNTIL 0.001..1e6 virtual s, SPEED 0 or 0.01..1000, START and
 TARGET x, y within +-1000 m and a heading within +-360 deg, DEST 0..MAX_NODES-1; MAP and FAULTS
-files are read and checked whole. `finite_number`, `integer`, `parse_floats` and `speed_factor`
+files are read and checked whole. PARAMS (controller policy options, RunConfig.extra) must name
+known policies (POLICIES) with plain values. `finite_number`, `integer`, `parse_floats` and `speed_factor`
 are the validators, for `wire.serve`'s options too.
 Not checked here: whether START or TARGET lies in the room (wire.sim's input_problem, with the room).
 """
@@ -181,6 +182,50 @@ def _is_file(path: str) -> bool:
         return False
 
 
+# Controller policy options (RunConfig.extra -> the program's params), each documented where it acts
+POLICIES = ("acceleration", "cla_hold", "convex_turn", "detour", "final_approach_m", "front_sensor",
+            "fuzzy_rules", "keep_off_in", "max_plots", "navigate_flip", "near_shapes",
+            "path_half_width_m", "plot_every", "sonar_stale_s", "target_radius_m")
+_PARAM_VALUE = re.compile(r"[A-Za-z0-9._+-]{1,60}")
+
+
+def policy_params(name: str, text: str) -> dict:
+    """`key=value,key=value` of controller policies (PARAMS): a known key each, a number or a word.
+    Numbers become floats (ints when integral, as TOML would give them)."""
+    import difflib
+    out = {}
+    for part in text.split(","):
+        key, eq, value = (x.strip() for x in part.partition("="))
+        if not eq or not key:
+            raise ConfigError(f"{name}={_q(text)}: expected key=value[,key=value...] (keys: {', '.join(POLICIES)})")
+        if key not in POLICIES:
+            near = difflib.get_close_matches(key, POLICIES, n=1)
+            hint = f" (did you mean {near[0]}?)" if near else ""
+            raise ConfigError(f"{name}={_q(text)}: unknown policy {_q(key)}{hint}; known: {', '.join(POLICIES)}")
+        if key in out:
+            raise ConfigError(f"{name}={_q(text)}: {key} given twice")
+        if not _PARAM_VALUE.fullmatch(value):
+            raise ConfigError(f"{name}={_q(text)}: {key}: value {_q(value)} must be a number or a word "
+                              f"(letters, digits, . _ + -)")
+        out[key] = _plain(name, key, value)
+    return out
+
+
+def _plain(name: str, key: str, value: str):
+    try:
+        v = float(value)
+    except ValueError:
+        return value
+    if not math.isfinite(v):
+        raise ConfigError(f"{name}: {key}={value!r}: must be finite")
+    return int(v) if v.is_integer() and re.fullmatch(r"[+-]?[0-9]+", value) else v
+
+
+def format_params(params: dict) -> str | None:
+    """RunConfig.extra as PARAMS takes it (None when empty)."""
+    return ",".join(f"{k}={v}" for k, v in sorted(params.items())) or None
+
+
 def from_variables(v: dict[str, str | None]) -> RunConfig:
     """Build a RunConfig from the `make sim` variables (strings; empty or None = default).
     Every value is checked here, before any process starts: type, finiteness, range."""
@@ -220,6 +265,8 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         from wire.faults import fault_path, load_faults
         load_faults(v["FAULTS"])                  # every mistake in the file, reported now
         cfg.faults = str(fault_path(v["FAULTS"]).resolve())
+    if v.get("PARAMS"):
+        cfg.extra = policy_params("PARAMS", v["PARAMS"])
     if v.get("OUT"):
         cfg.out_dir = v["OUT"]
     if v.get("BUSLOG"):

@@ -40,7 +40,7 @@ NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"
 PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at to show itself
 CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
-             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG"]
+             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG", "PARAMS"]
 
 
 HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
@@ -62,6 +62,7 @@ HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Run
     ("SENSOR7", "bearing of the left diagonal sonar, 315 or 300", "300"),
     ("TRACE", "0 turns off bus.<BUSLOG>, serial.log and wires.vcd", "1"),
     ("VCD", "1 writes wires.vcd, the pin-level waveforms", "0"),
+    ("PARAMS", "controller policies, key=value,... (e.g. convex_turn=listing,detour=off)", "none"),
     ("BUSLOG", "bus trace format: asc, blf, log or csv (csv loses direction and channel)", "asc"),
 ]
 

@@ -25,7 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-from wire.config import MISSIONS, RunConfig
+from wire.config import MISSIONS, RunConfig, format_params
 from wire.events import EventSink
 from wire.rundir import live_pids
 from wire.trace import digest
@@ -119,7 +119,8 @@ def run_inputs(cfg: RunConfig) -> dict:
             "SPEED": repr(float(cfg.speed)), "START": floats(cfg.start), "DEST": str(cfg.dest),
             "MAP": cfg.map_path, "TARGET": floats(cfg.target), "FAULTS": cfg.faults,
             "SENSOR7": str(cfg.sensor7), "DEFUZZ": cfg.defuzz, "TRACE": "1" if cfg.trace else "0",
-            "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format}
+            "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format,
+            "PARAMS": format_params(cfg.extra)}
 
 
 def given(argv: list[str]) -> dict:

@@ -122,7 +122,7 @@ def open_client(workers: int | None, scheduler: str | None):
         return Client(scheduler, timeout=30), None
     with dask.config.set(LOCAL_DASK_CONFIG):
         cluster = LocalCluster(n_workers=workers or default_workers(), threads_per_worker=1,
-                               processes=True, dashboard_address=None, host="127.0.0.1",
+                               processes=True, dashboard_address="127.0.0.1:0", host="127.0.0.1",
                                silence_logs=40)
         return Client(cluster), cluster
 

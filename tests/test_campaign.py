@@ -36,6 +36,8 @@ ROOM = "empty"
 wander = {until}
 [axes]
 SEED = {seeds}
+[params]
+detour = "off"
 [faults.line_ber]
 wire = "sonar-serial"
 kind = "bit-flip"
@@ -122,6 +124,17 @@ def test_params_reach_the_launcher_as_PARAMS(tmp_path):
     assert c.axis_names == ["param.convex_turn"]
 
 
+def test_PARAMS_is_checked_like_any_variable():
+    from wire.config import ConfigError, from_variables
+    assert from_variables({"PARAMS": "convex_turn=listing,keep_off_in=8,cla_hold=0.1"}).extra == {
+        "convex_turn": "listing", "keep_off_in": 8, "cla_hold": 0.1}
+    for bad, words in (("convex_trn=listing", "did you mean convex_turn?"), ("detour", "expected key=value"),
+                       ("detour=a b", "must be a number or a word"), ("detour=off,detour=side", "given twice")):
+        with pytest.raises(ConfigError) as e:
+            from_variables({"PARAMS": bad})
+        assert str(e.value).startswith("PARAMS=") and words in str(e.value)
+
+
 def test_the_shipped_campaigns_are_valid():
     for p in sorted((ROOT / "wire" / "campaigns").glob("*.toml")):
         c = load(str(p))
@@ -154,6 +167,7 @@ def test_a_local_cluster_runs_every_run_to_its_row(five):
         assert r["virtual_s"] == 1.0 and r["reason"] == "UNTIL=1 s reached"
         s = json.loads((c.out / r["run_dir"] / "sim" / "summary.json").read_text())
         assert len(s["processes"]) == 5 and s["seed"] == r["seed"]
+        assert s["params"] == {"detour": "off"} and s["inputs"]["PARAMS"] == "detour=off"
     noisy = [r for r in rows if r["line_ber"] == 0.01]
     assert all(r["faults_fired"].startswith("line_ber=") and r["faults_count"] > 0 for r in noisy)
     assert all(r["faults_fired"] == "" for r in rows if r["line_ber"] == 0)

@@ -9,7 +9,9 @@
 * the same missions in one process (wire/inproc.py), tracing off;
 * start-up: a run of one quantum, command to exit;
 * ISA cycles to a locomotion-board process: posted writes per second, read round trip;
-* the acoustics cost per ping in rooms of 4, 40 and 400 wall faces (wire/bench_acoustics.py).
+* the acoustics cost per ping in rooms of 4, 40 and 400 wall faces (wire/bench_acoustics.py);
+* campaign throughput: runs per hour of a campaign of short five-process runs (wander, empty,
+  10 virtual s) on a Dask LocalCluster of 1 and of 2 workers (cluster start-up apart).
 Prints a table and writes bench.json.
 """
 from __future__ import annotations
@@ -142,6 +144,33 @@ def acoustics() -> list[dict]:
     return [acoustics_cost(n) for n in ACOUSTICS_WALLS]
 
 
+CAMPAIGN_RUNS = 6                  # wander in `empty`, 10 virtual s each, five processes
+CAMPAIGN_UNTIL_S = 10.0
+
+
+def campaign_throughput(workers: int, runs: int = CAMPAIGN_RUNS) -> dict:
+    """Runs per hour of a small campaign on a LocalCluster of `workers` (wire.campaign)."""
+    from wire.campaign import engine
+    from wire.campaign.spec import build
+    with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
+        doc = {"name": "bench", "vars": {"MISSION": "wander", "ROOM": "empty"},
+               "limits": {"wander": CAMPAIGN_UNTIL_S}, "axes": {"SEED": list(range(1, runs + 1))}}
+        campaign = build(doc, Path(tmp) / "bench.toml", str(Path(tmp) / "out"))
+        t0 = time.perf_counter()
+        client, cluster = engine.open_client(workers, None)
+        start = time.perf_counter() - t0
+        try:
+            t0 = time.perf_counter()
+            rows = engine.run(campaign, client=client, progress_stream=open(os.devnull, "w"))
+            wall = time.perf_counter() - t0
+        finally:
+            client.close()
+            cluster.close()
+    return {"workers": workers, "runs": len(rows), "virtual_s_each": CAMPAIGN_UNTIL_S,
+            "failed": sum(1 for r in rows if r.get("error")), "wall_s": round(wall, 2),
+            "runs_per_hour": round(3600 * len(rows) / wall), "cluster_start_s": round(start, 2)}
+
+
 def main() -> int:
     results = {"cpus": os.cpu_count(), "calibration": calibration(), "start_up": start_up(),
                "isa": isa_cycles(), "runs": [], "in_process": [], "acoustics": acoustics()}
@@ -149,6 +178,7 @@ def main() -> int:
         for trace in TRACES:
             results["runs"].append(run_sim(mission, room, until, trace))
         results["in_process"].append(in_process(mission, room, until))
+    results["campaign_throughput"] = [campaign_throughput(w) for w in (1, 2)]
     results["calibration_after"] = calibration()
     print_table(results)
     Path("bench.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -172,6 +202,10 @@ def print_table(r: dict) -> None:
     isa = r["isa"]
     print(f"ISA to a locomotion-board process: read round trip median {isa['read_median_us']} µs, "
           f"p99 {isa['read_p99_us']} µs; posted writes {isa['writes_per_s']}/s ({isa['write_us']} µs each)")
+    for c in r.get("campaign_throughput", []):
+        print(f"campaign throughput: {c['workers']} worker(s), {c['runs']} runs of {c['virtual_s_each']:g} "
+              f"virtual s (five processes) in {c['wall_s']} s = {c['runs_per_hour']} runs/hour "
+              f"(LocalCluster start {c['cluster_start_s']} s apart)")
     for a in r["acoustics"]:
         print(f"acoustics: {a['walls']} walls {a.get('ms_per_ping')} ms per ping, "
               f"peak {a.get('peak_mb')} MB")

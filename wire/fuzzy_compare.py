@@ -1,10 +1,12 @@
 """CLA against COA (thesis 5.3.4) on the fuzzy mission, seed by seed (issue 6 acceptance).
 
 `python -m wire.fuzzy_compare` runs MISSION=fuzzy in ROOM=obstacles (`--room obstacles-tight`:
-the old, narrower layout) for seeds 1..10 with each defuzzifier through
-`wire.inproc.run_inprocess`, prints one table and writes the rows and the per-method totals as
-JSON (default /tmp/fuzzy_compare/compare.json; each run's own files go in
-<out>/<method>_<rules>_<seed>/). E.g. `python -m wire.fuzzy_compare --methods CLA --room
+the old, narrower layout) for seeds 1..10 with each defuzzifier, prints one table and writes the
+rows and the per-method totals as JSON (default /tmp/fuzzy_compare/compare.json). It is a thin
+wrapper over the campaign machinery (wire.campaign): the same question as a campaign file is
+`wire/campaigns/fuzzy-cla-coa.toml`. The runs are a campaign of one-process runs on a Dask
+LocalCluster of `--workers` workers, in <out> (results.parquet, report/), each run's files in
+<out>/runs/<key>/sim/, linked as <out>/<method>_<rules>_<seed>/; run again, it reuses its rows. E.g. `python -m wire.fuzzy_compare --methods CLA --room
 obstacles-tight --until 150 --out /tmp/fz`.
 
 A run counts as reaching the target when the navigator reported success, the world recorded no
@@ -24,9 +26,10 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
-from concurrent.futures import ProcessPoolExecutor
+import os
 from pathlib import Path
+
+from wire.campaign.worker import path_metrics  # noqa: F401  (this module's API since issue 6)
 
 SEEDS = tuple(range(1, 11))
 METHODS = ("CLA", "COA")
@@ -35,35 +38,59 @@ COLUMNS = ("method", "rules", "seed", "reached", "outcome", "collisions", "final
            "path_m", "smoothness_deg", "time_s", "stopped_by")
 
 
-def path_metrics(trajectory):
-    """(path length m, sum of |heading change| deg) of the world trajectory rows (t, x, y, h, ...)."""
-    length = turning = 0.0
-    for a, b in zip(trajectory, trajectory[1:]):
-        length += math.hypot(b[1] - a[1], b[2] - a[2])
-        turning += abs((b[3] - a[3] + 180.0) % 360.0 - 180.0)
-    return length, turning
+def campaign_doc(seeds, methods, rules, room, target, until_s, options) -> dict:
+    """The comparison as a campaign document (what wire/campaigns/fuzzy-cla-coa.toml holds)."""
+    from world.room import load_room
+    goal = tuple(target) if target else load_room(room).target
+    doc = {"name": "fuzzy-compare", "runner": "inprocess",
+           "vars": {"MISSION": "fuzzy", "ROOM": room, "TARGET": ",".join(repr(float(v)) for v in goal)},
+           "axes": {"DEFUZZ": list(methods), "SEED": list(seeds)},
+           "params": {**(options or {}), "fuzzy_rules": list(rules)}}
+    if until_s is not None:
+        doc["limits"] = {"fuzzy": float(until_s)}
+    return doc
+
+
+def _row(r: dict, goal, tolerance: float) -> dict:
+    """A campaign row -> this module's row (COLUMNS and the target)."""
+    reached = bool(r["outcome"] == "success" and r.get("collisions") == 0
+                   and r.get("final_error_m") is not None and r["final_error_m"] <= tolerance)
+    return {"method": r["DEFUZZ"], "rules": r["param.fuzzy_rules"], "seed": r["seed"], "reached": reached,
+            "outcome": r["outcome"], "collisions": r.get("collisions"),
+            "final_error_m": r.get("final_error_m"), "path_m": r.get("path_m"),
+            "smoothness_deg": r.get("smoothness_deg"), "time_s": round(r.get("virtual_s") or 0.0, 1),
+            "stopped_by": r.get("stopped_by", "-"), "target": list(goal)}
+
+
+def compare(seeds=SEEDS, methods=METHODS, rules=("as-printed",), room="obstacles", target=None,
+            until_s=None, out_root=None, workers=2, tolerance=TOLERANCE_M, options=None):
+    """All runs (seeds x methods x rules) -> rows, ordered by rules, method, seed.
+
+    `options`: further navigator params for every run (RunConfig.extra)."""
+    import tempfile
+    from wire.campaign import engine
+    from wire.campaign.spec import build
+    doc = campaign_doc(seeds, methods, rules, room, target, until_s, options)
+    goal = [float(v) for v in doc["vars"]["TARGET"].split(",")]
+    with tempfile.TemporaryDirectory(prefix="fuzzy-compare-") as tmp:
+        out = Path(out_root) if out_root else Path(tmp)
+        campaign = build(doc, out / "fuzzy-compare.toml", str(out))
+        rows = engine.run(campaign, workers=max(1, workers), progress_stream=open(os.devnull, "w"))
+        for r in rows:                 # the per-run directories under their old names
+            link = out / f"{r['DEFUZZ']}_{r['param.fuzzy_rules']}_{r['seed']}"
+            if link.is_symlink():
+                link.unlink()
+            if not link.exists():
+                link.symlink_to(Path(r["run_dir"]) / "sim")
+    order = {(r, m, s): i for i, (r, m, s) in enumerate((r, m, s) for r in rules for m in methods for s in seeds)}
+    out_rows = [_row(r, goal, tolerance) for r in rows]
+    return sorted(out_rows, key=lambda r: order[(r["rules"], r["method"], r["seed"])])
 
 
 def run_row(method, seed, rules="as-printed", room="obstacles", target=None, until_s=None,
             out_root=None, tolerance=TOLERANCE_M, options=None):
     """One mission run -> one table row (a dict with COLUMNS)."""
-    from wire.inproc import run_inprocess
-    from world.room import load_room
-    goal = tuple(target) if target else load_room(room).target
-    out = Path(out_root) / f"{method}_{rules}_{seed}" if out_root else None
-    s = run_inprocess("fuzzy", room, seed=seed, until_s=until_s, out_dir=out, defuzz=method,
-                      target=tuple(goal), extra={**(options or {}), "fuzzy_rules": rules})
-    traj = s["trajectory"]
-    length, turning = path_metrics(traj)
-    error = math.hypot(traj[-1][1] - goal[0], traj[-1][2] - goal[1])
-    whats = {e.get("what") for e in s["events"] if e.get("kind") == "protocol"}
-    stopped = [w for w in ("echo-wait-stalled", "sonar-stale") if w in whats]
-    reached = s["outcome"] == "success" and s["collisions"] == 0 and error <= tolerance
-    return {"method": method, "rules": rules, "seed": seed, "reached": reached,
-            "outcome": s["outcome"], "collisions": s["collisions"],
-            "final_error_m": round(error, 3), "path_m": round(length, 3),
-            "smoothness_deg": round(turning, 1), "time_s": round(traj[-1][0], 1),
-            "stopped_by": ",".join(stopped) or "-", "target": list(goal)}
+    return compare((seed,), (method,), (rules,), room, target, until_s, out_root, 1, tolerance, options)[0]
 
 
 def totals(rows):
@@ -93,18 +120,6 @@ def table(rows):
         lines.append(f"{key}: reached {t['reached']}/{t['runs']}, collisions {t['collisions']}, "
                      f"mean path {t['mean_path_m']} m, mean smoothness {t['mean_smoothness_deg']} deg")
     return "\n".join(lines)
-
-
-def compare(seeds=SEEDS, methods=METHODS, rules=("as-printed",), room="obstacles", target=None,
-            until_s=None, out_root=None, workers=2, tolerance=TOLERANCE_M, options=None):
-    """All runs (seeds x methods x rules) -> rows, in that order; `workers` processes.
-
-    `options`: further navigator params for every run (RunConfig.extra)."""
-    jobs = [(m, s, r) for r in rules for m in methods for s in seeds]
-    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
-        futures = [pool.submit(run_row, m, s, r, room, target, until_s, out_root, tolerance,
-                               options) for m, s, r in jobs]
-        return [f.result() for f in futures]
 
 
 def parse_options(pairs):

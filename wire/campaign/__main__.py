@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 
 from wire.campaign.spec import CampaignError, load
@@ -51,6 +52,10 @@ def main(argv=None) -> int:
             print(f"{r.index:5d} {r.short} " + " ".join(f"{k}={v}" for k, v in r.axes.items()))
         return 0
     from wire.campaign import engine, report, table
+
+    def on_term(signum, _frame):        # make's SIGTERM: as Ctrl-C, the rows so far are kept
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, on_term)
     try:
         rows = engine.run(campaign, workers, scheduler, a.retry_failed)
     except KeyboardInterrupt:

@@ -24,7 +24,6 @@ PROGRESS_EVERY_S = 2.0
 # one task per worker thread at a time, so a dying worker takes only its own run with it.
 LOCAL_DASK_CONFIG = {"distributed.scheduler.allowed-failures": 0,
                      "distributed.scheduler.worker-saturation": 1.0,
-                     "distributed.worker.daemon": False,      # workers start subprocesses
                      "distributed.admin.system-monitor.gil.enabled": False}
 
 

@@ -63,9 +63,10 @@ def execute(run: dict, out_root: str, runner: str, timeout_s: float) -> dict:
 
 
 def _stop(p: subprocess.Popen) -> int:
-    """SIGTERM (the launcher then ends the run and writes its summary), SIGKILL if it lingers."""
+    """SIGTERM to the launcher (it then ends its processes in order and writes the summary),
+    SIGKILL to the whole group if it lingers."""
     try:
-        os.killpg(p.pid, signal.SIGTERM)
+        os.kill(p.pid, signal.SIGTERM)
     except ProcessLookupError:
         pass
     try:

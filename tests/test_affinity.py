@@ -51,11 +51,11 @@ def _processes_of(out: Path) -> dict[str, int]:
 def test_a_run_places_its_processes_and_says_so_in_the_summary(tmp_path):
     out = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "wire.sim", "MISSION=cruise", "ROOM=empty", "UNTIL=8",
-                          "SPEED=4", f"OUT={out}"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                          "SPEED=2", f"OUT={out}"], cwd=ROOT, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
-    seen = {}
-    deadline = time.monotonic() + 60
-    while len(seen) < 5 and time.monotonic() < deadline and p.poll() is None:
+    seen = {}                      # the last placement seen of each process (placed once built)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None:
         for name, pid in _processes_of(out).items():
             try:
                 seen[name] = os.sched_getaffinity(pid)

@@ -7,14 +7,14 @@ STAMP  := $(VENV)/.installed
 # make sim forwards the known variables (from the command line or the environment) and every other
 # command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
 # ones instead of make dropping it. Values are passed unexpanded and single-quoted (OUT with spaces).
-SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG
-MAKE_VARS := PYTHON SONAR_PORT BUS MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
+SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG CONTROLLER PROGRAM CONTROLLER_WAIT
+MAKE_VARS := PYTHON SONAR_PORT BUS C_PROGRAM CC MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
 CMDLINE_VARS = $(foreach v,$(.VARIABLES),$(if $(filter command line,$(origin $(v))),$(v)))
 shell_quote = '$(subst ','\'',$(1))'
 SIM_ARGS = $(strip $(foreach v,$(filter-out $(CMDLINE_VARS),$(SIM_VARS)),$(if $(value $(v)),$(call shell_quote,$(v)=$(value $(v))))) \
            $(foreach v,$(filter-out $(MAKE_VARS),$(CMDLINE_VARS)),$(call shell_quote,$(v)=$(value $(v)))))
 
-.PHONY: sim test conformance bench clean
+.PHONY: sim test conformance bench clean controller-c
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -39,4 +39,42 @@ bench: $(STAMP)
 	$(PY) -m wire.bench
 
 clean:
-	rm -rf runs bench.json
+	rm -rf runs bench.json build
+
+# ---- C controllers (README "Bring your own controller"): the runtime as a library, each program
+# linked against it, everything under build/c/. C_PROGRAM=<file.c or directory> adds one more.
+ifeq ($(origin CC),default)
+CC := gcc
+endif
+C_BUILD    := build/c
+C_INCLUDE  := controller/c/include
+C_HEADERS  := $(wildcard $(C_INCLUDE)/*.h controller/c/runtime/*.h)
+C_WARN     := -Wall -Werror
+C_CFLAGS   := -std=gnu11 -O2 -g $(C_WARN) -I$(C_INCLUDE)
+RT_SRC     := $(wildcard controller/c/runtime/*.c)
+RT_OBJ     := $(patsubst controller/c/runtime/%.c,$(C_BUILD)/rt/%.o,$(RT_SRC))
+C_LIB      := $(C_BUILD)/librobotrt.a
+c_name      = $(basename $(notdir $(patsubst %/,%,$(1))))
+c_sources   = $(if $(filter %.c,$(1)),$(1),$(sort $(wildcard $(patsubst %/,%,$(1))/*.c)))
+C_PROGRAMS := controller/c/examples/cruise.c $(if $(wildcard controller/c/thesis/*.c),controller/c/thesis) $(C_PROGRAM)
+
+ifeq ($(shell command -v $(CC) 2>/dev/null),)
+controller-c:
+	@echo "CONTROLLER=c needs a C compiler: apt-get install gcc (or set CC=<your compiler>)" >&2; exit 2
+else
+controller-c: $(foreach p,$(C_PROGRAMS),$(C_BUILD)/$(call c_name,$(p)))
+endif
+
+$(C_BUILD)/rt/%.o: controller/c/runtime/%.c $(C_HEADERS)
+	@mkdir -p $(@D)
+	$(CC) $(C_CFLAGS) -Wextra -D_GNU_SOURCE -c -o $@ $<
+
+$(C_LIB): $(RT_OBJ)
+	rm -f $@
+	ar rcs $@ $^
+
+define c_program
+$(C_BUILD)/$(call c_name,$(1)): $(call c_sources,$(1)) $(C_LIB) $(C_HEADERS)
+	$$(CC) $$(C_CFLAGS) -Dmain=robot_main -o $$@ $(call c_sources,$(1)) $(C_LIB) -rdynamic -ldl -lm
+endef
+$(foreach p,$(sort $(C_PROGRAMS)),$(eval $(call c_program,$(p))))

@@ -4,7 +4,8 @@ Bad input raises `ConfigError` with one line naming the variable and the accepte
 launcher prints it and exits 2 before any process starts). Every number must parse, be finite and
 lie in its range: SEED 0..2**32-1, UNTIL 0.001..1e6 virtual s, SPEED 0 or 0.01..1000, START and
 TARGET x, y within +-1000 m and a heading within +-360 deg, DEST 0..MAX_NODES-1; MAP and FAULTS
-files are read and checked whole. `finite_number`, `integer`, `parse_floats` and `speed_factor`
+files are read and checked whole; CONTROLLER is python, c or external, PROGRAM (CONTROLLER=c) a C
+source, a directory of them or an executable, CONTROLLER_WAIT 1..86400 wall s. `finite_number`, `integer`, `parse_floats` and `speed_factor`
 are the validators, for `wire.serve`'s options too.
 Not checked here: whether START or TARGET lies in the room (wire.sim's input_problem, with the room).
 """
@@ -63,6 +64,10 @@ class RunConfig:
     vcd: bool = False                     # wires.vcd (VCD=1; with tracing on)
     bus_format: str = "asc"
     watchdog_s: float = 30.0              # the launcher ends a run no process advances in (wall s)
+    controller: str = "python"            # the controller program: python | c | external
+    program: str | None = None            # CONTROLLER=c: the program's source (.c or dir) or executable
+    program_exe: str | None = None        # CONTROLLER=c: the executable run (wire.cprogram.build)
+    controller_wait_s: float = 60.0       # CONTROLLER=external: wall s to wait for the program
     extra: dict = field(default_factory=dict)
 
     @property
@@ -230,7 +235,43 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         cfg.trace = _switch("TRACE", v["TRACE"])
     if v.get("VCD"):
         cfg.vcd = _switch("VCD", v["VCD"])
+    _controller(cfg, v)
     return cfg
+
+
+CONTROLLERS = ("python", "c", "external")
+DEFAULT_C_PROGRAM = "controller/c/thesis"
+
+
+def _controller(cfg: RunConfig, v: dict) -> None:
+    """CONTROLLER, PROGRAM, CONTROLLER_WAIT (README "Bring your own controller")."""
+    if v.get("CONTROLLER"):
+        if v["CONTROLLER"] not in CONTROLLERS:
+            raise ConfigError(f"CONTROLLER={_q(v['CONTROLLER'])}: must be python (the default), c "
+                              f"(a C program on the runtime) or external (a program that connects)")
+        cfg.controller = v["CONTROLLER"]
+    if v.get("CONTROLLER_WAIT"):
+        cfg.controller_wait_s = finite_number("CONTROLLER_WAIT", v["CONTROLLER_WAIT"], 1.0, 86400.0,
+                                              "(wall seconds)")
+    if v.get("PROGRAM") and cfg.controller != "c":
+        raise ConfigError(f"PROGRAM={_q(v['PROGRAM'])}: only with CONTROLLER=c")
+    if cfg.controller == "c":
+        cfg.program = _program(v.get("PROGRAM") or DEFAULT_C_PROGRAM)
+
+
+def _program(text: str) -> str:
+    """PROGRAM: a .c file, a directory holding .c files, or an executable; as an absolute path."""
+    import os
+    p = Path(text)
+    if p.is_dir():
+        if not any(p.glob("*.c")):
+            raise ConfigError(f"PROGRAM={_q(text)}: a directory without .c files")
+    elif not p.is_file():
+        raise ConfigError(f"PROGRAM={_q(text)}: no such file or directory (a .c file, a directory "
+                          f"of them, or an executable linked with the runtime)")
+    elif p.suffix != ".c" and not os.access(p, os.X_OK):
+        raise ConfigError(f"PROGRAM={_q(text)}: neither a .c file nor an executable")
+    return str(p.resolve())
 
 
 def _map(text: str) -> str:

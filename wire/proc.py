@@ -119,6 +119,7 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
                "light-board": RemoteBoard(ch("bus-light", "light"), posted=False)}
     host = ControllerHost(cfg, room(), out if cfg.trace else None, targets,
                           line_in=lambda n: read_exactly(line_fd, n))
+    host.progress = progress
     monitor = None
     if cfg.trace:
         from wire.canbus import MonitorServer

@@ -40,7 +40,8 @@ NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"
 PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at to show itself
 CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
-             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG"]
+             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG",
+             "CONTROLLER", "PROGRAM", "CONTROLLER_WAIT"]
 
 
 HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
@@ -63,6 +64,10 @@ HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Run
     ("TRACE", "0 turns off bus.<BUSLOG>, serial.log and wires.vcd", "1"),
     ("VCD", "1 writes wires.vcd, the pin-level waveforms", "0"),
     ("BUSLOG", "bus trace format: asc, blf, log or csv (csv loses direction and channel)", "asc"),
+    ("CONTROLLER", "python, c (a C program on the runtime) or external (a program that connects)",
+                   "python"),
+    ("PROGRAM", "CONTROLLER=c: a .c file, a directory of them, or an executable", "controller/c/thesis"),
+    ("CONTROLLER_WAIT", "CONTROLLER=external: wall seconds (1..86400) to wait for the program", "60"),
 ]
 
 
@@ -324,6 +329,13 @@ def main(argv=None) -> int:
     if problem:
         print(f"sim: {one_line(problem)}", file=sys.stderr)
         return 2
+    if cfg.controller == "c":
+        from wire import cprogram
+        try:
+            cfg.program_exe = cprogram.build(cfg.program)
+        except ConfigError as exc:
+            print(f"sim: {one_line(exc)}", file=sys.stderr)
+            return 2
     out = Path(cfg.out_dir) if cfg.out_dir else default_out(cfg.mission)
     try:                   # fresh, empty, 0700, bus.sock path short enough (wire.rundir)
         out = prepare_run_dir(out, overwrite_switch(parse_argv(argv).get("OVERWRITE")), socket=cfg.trace)
@@ -331,6 +343,10 @@ def main(argv=None) -> int:
         print(f"sim: {exc}", file=sys.stderr)
         return 2
     cfg.out_dir = str(out)
+    if cfg.controller == "external" and len(str(out / "controller.sock").encode()) > 107:
+        print(f"sim: OUT={out}: too long for the program's socket controller.sock (AF_UNIX paths "
+              f"hold 107 bytes); give a shorter OUT", file=sys.stderr)
+        return 2
     launcher = Launcher(cfg, room, out)
     launcher.argv = list(argv)
 
@@ -347,6 +363,9 @@ def main(argv=None) -> int:
     print(f"sonar monitor: {launcher.monitor_path}")
     if cfg.trace:
         print(f"bus monitor: {out / 'bus.sock'}   (python -m can.logger -i robotbus -c {out / 'bus.sock'})")
+    if cfg.controller == "external":
+        print(f"controller program: waiting {cfg.controller_wait_s:g} s (CONTROLLER_WAIT) for a program "
+              f"on {out / 'controller.sock'}   (e.g. build/c/cruise {out / 'controller.sock'})")
     sys.stdout.flush()
     failure = launcher.supervise()
     wall = time.monotonic() - wall0

@@ -60,13 +60,22 @@ class ControllerHost:
         self.bb = Blackboard()
         self.bb.report = self.events
         self.bb.on_packet = self._packet
-        self.kernel = Kernel(self, tick_hz=200, io_cycle_ns=plat["isa"]["cycle_ns"])
         params = {"seed": cfg.seed, "out_dir": str(out_dir) if out_dir else None, "dest": cfg.dest,
                   "map": cfg.map_path, "defuzz": cfg.defuzz,
                   # the robot is told where it starts and where to go, as the thesis's operator did
                   "target": cfg.target or room.target, "start": cfg.start or room.start,
                   **cfg.extra}                  # behaviour options for experiments (e.g. fuzzy_rules)
-        self.kernel.start(lambda k: program.main(k, self.bb, cfg.mission, params))
+        self.progress = None               # set by wire.proc: beats while waiting for a program
+        if cfg.controller == "python":
+            self.kernel = Kernel(self, tick_hz=200, io_cycle_ns=plat["isa"]["cycle_ns"])
+            self.kernel.start(lambda k: program.main(k, self.bb, cfg.mission, params))
+            self.cpu = self.kernel
+        else:                              # README "Bring your own controller"
+            from wire.ctlprogram import ProgramLink
+            self.kernel = None
+            self.cpu = ProgramLink(self, cfg, program_params(cfg.mission, params),
+                                   io_cycle_ns=plat["isa"]["cycle_ns"], tick_hz=200)
+            self.bb.clock = lambda: self.cpu.now_ns
         self._behaviour = None
         self._result_sent = False
 
@@ -148,7 +157,7 @@ class ControllerHost:
     def run(self, t1: int) -> dict:
         """The kernel to t1, then the quantum ended on every board with the quantum's status
         (for the world: the behaviour for its trajectory, the mission's result to stop on)."""
-        self.kernel.run_until(t1)
+        self.cpu.run_until(t1)
         self.sched.run_until(t1)
         status = self.status()
         self.bus.end_quantum(t1, status)
@@ -173,9 +182,22 @@ class ControllerHost:
                 "map": self.bb.map_nodes(), "navigation": self.bb.navigation,
                 "mission_result": list(self.bb.mission_result) if self.bb.mission_result else None,
                 "uart_protocol_events": self.events.counts.get("protocol", 0),
-                "faults": self.faults.counts()}
+                "faults": self.faults.counts(),
+                **self._program_stats()}
+
+    def _program_stats(self) -> dict:
+        """An outside program's figures and its rt_report()s ("map", "navigation", ...)."""
+        if self.kernel is not None:
+            return {}
+        return {**self.cpu.reports, "program": self.cpu.stats()}
+
+    def close(self) -> None:
+        """An outside program is told to stop and is waited for (nothing for the Python one)."""
+        if self.kernel is None:
+            self.cpu.close()
 
     def write_files(self, out: Path) -> None:
+        self.close()
         self.bus_trace.close()
         if self.serial_log is not None:
             self.serial_log.close()
@@ -196,6 +218,15 @@ class ControllerHost:
                 what = str(exc).replace(str(self.out_dir), "OUT") if self.out_dir else str(exc)
                 self.events({"kind": "plot-failed", "what": what[:200]})   # not where OUT is
         self.bb.at_end = []
+
+
+def program_params(mission: str, params: dict) -> dict:
+    """The parameters an outside program gets (robot_rt.h rt_param): the Python program's, with
+    the mission, and MAP empty for the map mission (which starts from no map, as program.main)."""
+    out = {"mission": mission, **params}
+    if mission == "map":
+        out["map"] = None
+    return out
 
 
 def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg,

@@ -32,6 +32,7 @@ from __future__ import annotations
 import json
 import os
 import select
+import signal
 import socket
 import struct
 import subprocess
@@ -85,6 +86,7 @@ class ProgramLink:
         self._tmp = None
         self.socket_path = None
         self._start_failure = None
+        host.bb.clock = lambda: self.now_ns      # the Blackboard's events at the program's time
         try:
             if self.mode == "c":
                 self._spawn()
@@ -164,11 +166,24 @@ class ProgramLink:
         except OSError as exc:
             raise ProgramError(f"hung up ({exc.strerror or exc})") from None
         if not pkt:
-            code = self.proc.poll() if self.proc is not None else None
-            how = f", exit status {code}" if code is not None else ""
-            raise ProgramError(f"hung up{how} (waiting for {waiting_for})")
+            raise ProgramError(f"hung up{self._how_it_ended()} (waiting for {waiting_for})")
         self.packets_in += 1
         return pkt
+
+    def _how_it_ended(self) -> str:
+        """', exit status N' or ', killed by SIGSEGV' for a spawned program that has ended."""
+        if self.proc is None:
+            return ""
+        try:
+            code = self.proc.wait(timeout=1)
+        except subprocess.TimeoutExpired:
+            return ""
+        if code < 0:
+            try:
+                return f", killed by {signal.Signals(-code).name}"
+            except ValueError:
+                return f", killed by signal {-code}"
+        return f", exit status {code}"
 
     # ------------------------------------------------------------------ a quantum
     def run_until(self, t1: int) -> None:

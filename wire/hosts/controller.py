@@ -75,7 +75,6 @@ class ControllerHost:
             self.kernel = None
             self.cpu = ProgramLink(self, cfg, program_params(cfg.mission, params),
                                    io_cycle_ns=plat["isa"]["cycle_ns"], tick_hz=200)
-            self.bb.clock = lambda: self.cpu.now_ns
         self._behaviour = None
         self._result_sent = False
 

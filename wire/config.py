@@ -240,7 +240,7 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
 
 
 CONTROLLERS = ("python", "c", "external")
-DEFAULT_C_PROGRAM = "controller/c/thesis"
+DEFAULT_C_PROGRAM = str(Path(__file__).resolve().parent.parent / "controller" / "c" / "thesis")
 
 
 def _controller(cfg: RunConfig, v: dict) -> None:

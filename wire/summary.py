@@ -95,6 +95,8 @@ def build_summary(cfg: RunConfig, room_name: str, stats: dict, processes: list[d
         "inputs": run_inputs(cfg),
         "repeat": repeat_command(cfg),
     }
+    if ctl.get("program"):                # CONTROLLER=c or external: the program's link figures
+        summary["controller_program"] = ctl["program"]
     if cfg.extra:
         # in-process behaviour options (no variable for them), as JSON can hold them
         summary["params"] = json.loads(json.dumps(cfg.extra, default=repr))
@@ -119,7 +121,9 @@ def run_inputs(cfg: RunConfig) -> dict:
             "SPEED": repr(float(cfg.speed)), "START": floats(cfg.start), "DEST": str(cfg.dest),
             "MAP": cfg.map_path, "TARGET": floats(cfg.target), "FAULTS": cfg.faults,
             "SENSOR7": str(cfg.sensor7), "DEFUZZ": cfg.defuzz, "TRACE": "1" if cfg.trace else "0",
-            "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format}
+            "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format,
+            "CONTROLLER": cfg.controller, "PROGRAM": cfg.program,
+            "CONTROLLER_WAIT": None if cfg.controller != "external" else repr(float(cfg.controller_wait_s))}
 
 
 def given(argv: list[str]) -> dict:

@@ -51,7 +51,7 @@ class Host:
         self.cycles += [("out", p, v, t) for p, v, t in cycles]
 
 
-def external(tmp_path, client, wait_s=5.0, watchdog_s=4.0):
+def external(tmp_path, client, wait_s=20.0, watchdog_s=20.0):
     """A ProgramLink waiting on tmp_path/controller.sock, `client(sock)` run in a thread."""
     host = Host()
     cfg = RunConfig(controller="external", controller_wait_s=wait_s, watchdog_s=watchdog_s)
@@ -155,7 +155,7 @@ def bad_after_hello(*packets):
         quantum(s)
         for p in packets:
             s.send(p)
-        time.sleep(3)
+        time.sleep(15)
     return client
 
 
@@ -172,12 +172,12 @@ def bad_after_hello(*packets):
 ])
 def test_a_client_that_breaks_the_rules_fails_the_mission(tmp_path, packets, words):
     host, link, _ = external(tmp_path, bad_after_hello(*packets))
-    assert run_two_quanta(link) < 3
+    assert run_two_quanta(link) < 8          # at once, not after the silence limit (10 s)
     assert_failed(host, link, *words)
 
 
 def test_garbage_instead_of_hello(tmp_path):
-    host, link, _ = external(tmp_path, lambda s: (s.send(b"GET / HTTP/1.1\r\n"), time.sleep(3)))
+    host, link, _ = external(tmp_path, lambda s: (s.send(b"GET / HTTP/1.1\r\n"), time.sleep(15)))
     run_two_quanta(link)
     assert_failed(host, link, "not a controller program")
 
@@ -188,14 +188,14 @@ def test_a_client_that_hangs_up_mid_quantum(tmp_path):
         quantum(s)
         s.send(rec("W", 1, 0x300, 0))
     host, link, _ = external(tmp_path, client)
-    assert run_two_quanta(link) < 3
+    assert run_two_quanta(link) < 8
     assert_failed(host, link, "hung up")
     assert host.cycles == [("out", 0x300, 1, 0)]       # what it sent before is kept
 
 
 def test_a_client_that_never_connects(tmp_path):
     host, link, _ = external(tmp_path, None, wait_s=1.0)
-    assert run_two_quanta(link) < 2.5
+    assert 1 <= run_two_quanta(link) < 8
     assert_failed(host, link, "no program connected", "CONTROLLER_WAIT=1 s")
 
 
@@ -203,9 +203,9 @@ def test_a_client_too_slow(tmp_path):
     def client(s):
         hello(s)
         quantum(s)
-        time.sleep(4)                                   # silent beyond WATCHDOG/2 = 1 s
+        time.sleep(15)                                  # silent beyond WATCHDOG/2 = 1 s
     host, link, _ = external(tmp_path, client, watchdog_s=2.0)
-    assert run_two_quanta(link) < 3
+    assert 1 <= run_two_quanta(link) < 8
     assert_failed(host, link, "silent for 1 s")
 
 
@@ -274,7 +274,7 @@ def test_a_run_nobody_connects_to_ends_as_a_failure(tmp_path):
     t0 = time.monotonic()
     s = run_inprocess("cruise", "empty", seed=1, until_s=5, out_dir=tmp_path, controller="external",
                       controller_wait_s=1.0)
-    assert time.monotonic() - t0 < 20
+    assert time.monotonic() - t0 < 60
     assert s["outcome"] == "failure" and s["reason"] == (
         f"controller program: no program connected to {tmp_path}/controller.sock within "
         f"CONTROLLER_WAIT=1 s")

@@ -210,16 +210,18 @@ def test_a_client_too_slow(tmp_path):
 
 
 @needs_gcc
-def test_a_c_program_that_crashes(tmp_path):
+def test_a_c_program_that_crashes_after_writing_its_file(tmp_path):
     from wire import cprogram
     src = tmp_path / "crash.c"
     src.write_text('#include "includes.h"\nvoid main(void) { volatile int *p = 0; '
-                   'outportb(0x300, 1); OSTimeDly(1); *p = 1; }\n')
+                   'FILE *f = fopen("nodes.txt", "w"); fprintf(f, "%s\\n", rt_param("mission")); '
+                   'fclose(f); outportb(0x300, 1); OSTimeDly(1); *p = 1; }\n')
     host = Host()
     cfg = RunConfig(controller="c", program_exe=cprogram.build(str(src)), watchdog_s=10)
-    link = ProgramLink(host, cfg, {"out_dir": str(tmp_path)}, io_cycle_ns=1000)
+    link = ProgramLink(host, cfg, {"out_dir": str(tmp_path), "mission": "edge"}, io_cycle_ns=1000)
     run_two_quanta(link)
     assert_failed(host, link, "hung up, killed by SIGSEGV")
+    assert (tmp_path / "nodes.txt").read_text() == "edge\n"       # files land in the run directory
     assert host.cycles == [("out", 0x300, 1, 0)]
 
 

@@ -20,6 +20,7 @@ unsigned proto_read(unsigned port, uint64_t t_ns);
 void proto_end(uint64_t t_ns);                 /* E: this quantum is done */
 int proto_next_quantum(uint64_t *t1);          /* 1 and t1 on Q, 0 on S (stop) */
 void proto_json(uint64_t t_ns, const char *json);
+void proto_stop(void) __attribute__((noreturn));    /* S: the run is over; exit(0) */
 void proto_fail(const char *fmt, ...) __attribute__((noreturn, format(printf, 1, 2)));
 
 /* rt_kernel.c: MicroC/OS-II in virtual time, controller/kernel.py's rules */

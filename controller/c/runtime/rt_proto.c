@@ -16,6 +16,7 @@
 #include <unistd.h>
 
 static int link_fd = -1;
+static int stopped;                     /* S received or the link failed: nothing more is sent */
 static unsigned char out_buf[RT_MAX_PACKET];
 static size_t out_len;
 static unsigned char in_buf[RT_MAX_PACKET];
@@ -27,6 +28,7 @@ static int n_params;
 void proto_fail(const char *fmt, ...)
 {
     va_list ap;
+    stopped = 1;                        /* exit's stdio flush must not try the link again */
     fputs("robot-rt: ", stderr);
     va_start(ap, fmt);
     vfprintf(stderr, fmt, ap);
@@ -55,6 +57,8 @@ static uint64_t record_t(const unsigned char *p)
 
 static void send_packet(const unsigned char *p, size_t n)
 {
+    if (stopped)
+        return;
     while (send(link_fd, p, n, MSG_NOSIGNAL) < 0) {
         if (errno == EINTR)
             continue;
@@ -113,6 +117,12 @@ void proto_open(int argc, char **argv)
     }
 }
 
+void proto_stop(void)
+{
+    stopped = 1;                        /* the program's files are flushed by exit */
+    exit(0);
+}
+
 static void add_param(char *line)
 {
     char *eq = strchr(line, '=');
@@ -131,7 +141,7 @@ void proto_hello(void)
     send_packet(rec, sizeof rec);
     size_t n = recv_packet();
     if (in_buf[0] == 'S')
-        exit(0);
+        proto_stop();
     if (in_buf[0] != 'P')
         proto_fail("expected the parameters (P) after hello, got kind 0x%02X", in_buf[0]);
     char *text = malloc(n - RT_RECORD_BYTES + 1);
@@ -165,7 +175,7 @@ unsigned proto_read(unsigned port, uint64_t t_ns)
     flush_writes();
     recv_packet();
     if (in_buf[0] == 'S')
-        exit(0);
+        proto_stop();
     if (in_buf[0] != 'A')
         proto_fail("expected the answer (A) to a read of 0x%03X, got kind 0x%02X", port, in_buf[0]);
     return in_buf[1];
@@ -181,8 +191,10 @@ void proto_end(uint64_t t_ns)
 int proto_next_quantum(uint64_t *t1)
 {
     recv_packet();
-    if (in_buf[0] == 'S')
+    if (in_buf[0] == 'S') {
+        stopped = 1;
         return 0;
+    }
     if (in_buf[0] != 'Q')
         proto_fail("expected a quantum (Q), got kind 0x%02X", in_buf[0]);
     *t1 = record_t(in_buf);

@@ -6,6 +6,9 @@
   SPEED=0, tracing full (bus, serial and wires.vcd), on (the default) and off: wall s from
   command to exit, real-time factor, CPU ms per virtual second and peak RSS of each process,
   bus cycles per wall second, sonar bytes;
+* `map` again with CONTROLLER=c (the thesis's program in C on the runtime, when gcc is there):
+  the controller's CPU per virtual second, the C program's included (its process is the
+  controller process's child, waited for);
 * the same missions in one process (wire/inproc.py), tracing off;
 * start-up: a run of one quantum, command to exit;
 * ISA cycles to a locomotion-board process: posted writes per second, read round trip;
@@ -17,6 +20,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import shutil
 import statistics
 import subprocess
 import sys
@@ -46,20 +50,21 @@ def calibration() -> dict:
     return {"loop_1e6_ms": round(best * 1000, 1)}
 
 
-def run_sim(mission: str, room: str, until: float, trace: str) -> dict:
+def run_sim(mission: str, room: str, until: float, trace: str, controller: str = "python") -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench-{mission}-") as tmp:     # nothing left in /tmp
-        return _run_sim_in(Path(tmp) / "run", mission, room, until, trace)
+        return _run_sim_in(Path(tmp) / "run", mission, room, until, trace, controller)
 
 
-def _run_sim_in(out: Path, mission: str, room: str, until: float, trace: str) -> dict:
+def _run_sim_in(out: Path, mission: str, room: str, until: float, trace: str,
+                controller: str = "python") -> dict:
     cmd = [sys.executable, "-m", "wire.sim", f"MISSION={mission}", f"ROOM={room}", f"UNTIL={until}",
-           "SEED=1", f"OUT={out}", *TRACES[trace]]
+           "SEED=1", f"OUT={out}", *TRACES[trace], f"CONTROLLER={controller}"]
     t0 = time.perf_counter()
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t0                 # command to exit, start-up included
     s = json.loads((out / "summary.json").read_text())
     vs = s["virtual_seconds"]
-    return {"mission": mission, "trace": trace, "virtual_s": vs, "wall_s": round(wall, 2),
+    return {"mission": mission, "controller": controller, "trace": trace, "virtual_s": vs, "wall_s": round(wall, 2),
             "rtf": round(vs / wall, 1), "run_wall_s": s["wall_seconds"],
             "bus_cycles_per_wall_s": round(s["bus"]["cycles"] / wall), "sonar_bytes": s["sonar"]["bytes"],
             "outcome": s["outcome"],
@@ -149,6 +154,8 @@ def main() -> int:
         for trace in TRACES:
             results["runs"].append(run_sim(mission, room, until, trace))
         results["in_process"].append(in_process(mission, room, until))
+    if shutil.which("gcc"):
+        results["runs"].append(run_sim("map", "thesis-fig81", 60, "on", controller="c"))
     results["calibration_after"] = calibration()
     print_table(results)
     Path("bench.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -164,7 +171,8 @@ def print_table(r: dict) -> None:
     for run in r["runs"]:
         cpu = "/".join(f"{v:g}" for v in run["cpu_ms_per_vs"].values())
         rss = "/".join(f"{(v or 0) / 1024:.0f}" for v in run["peak_rss_kb"].values())
-        print(f"{run['mission']:<8} {run['trace']:<5} {run['virtual_s']:>6.0f} {run['wall_s']:>7.2f} "
+        name = run["mission"] + ("/c" if run.get("controller") == "c" else "")
+        print(f"{name:<8} {run['trace']:<5} {run['virtual_s']:>6.0f} {run['wall_s']:>7.2f} "
               f"{run['rtf']:>6} {run['bus_cycles_per_wall_s']:>9} {run['sonar_bytes']:>7}  {cpu:<38} {rss}")
     for run in r["in_process"]:
         print(f"in one process: {run['mission']} {run['virtual_s']:.0f} s in {run['wall_s']} s = {run['rtf']}x")

@@ -86,6 +86,7 @@ class ProgramLink:
         self._tmp = None
         self.socket_path = None
         self._start_failure = None
+        self._socks: list = []                   # for the finalizer: closed first, so the program ends
         host.bb.clock = lambda: self.now_ns      # the Blackboard's events at the program's time
         try:
             if self.mode == "c":
@@ -94,7 +95,8 @@ class ProgramLink:
                 self._listen()
         except (ProgramError, OSError) as exc:     # reported at the first quantum, as a failure
             self._start_failure = str(exc)
-        self._finalizer = weakref.finalize(self, _cleanup, self.proc, self.listener, self.socket_path)
+        self._finalizer = weakref.finalize(self, _cleanup, self.proc, self.listener, self.socket_path,
+                                           self._socks)
 
     # ------------------------------------------------------------------ connection
     def _spawn(self) -> None:
@@ -106,6 +108,7 @@ class ProgramLink:
                                      cwd=cwd, stdin=subprocess.DEVNULL, stdout=2)
         theirs.close()
         self.sock = ours
+        self._socks.append(ours)
 
     def _tempdir(self) -> str:
         self._tmp = tempfile.TemporaryDirectory(prefix="robot-c-")
@@ -135,6 +138,7 @@ class ProgramLink:
                                    f"CONTROLLER_WAIT={self.cfg.controller_wait_s:g} s")
             if select.select([self.listener], [], [], min(1.0, left))[0]:
                 self.sock, _ = self.listener.accept()
+                self._socks.append(self.sock)
                 return
             if progress is not None:
                 progress.waiting("program connect")    # a wait the watchdog must not end
@@ -298,8 +302,11 @@ class ProgramLink:
                 "failed": self.failed}
 
 
-def _cleanup(proc, listener, socket_path) -> None:
-    """The spawned program ends (S first; then SIGTERM after 2 s), the listening socket goes."""
+def _cleanup(proc, listener, socket_path, socks) -> None:
+    """The spawned program ends (S sent, or its socket closed; SIGTERM after 2 s), the listening
+    socket goes."""
+    for sock in socks:
+        sock.close()
     if proc is not None and proc.poll() is None:
         try:
             proc.wait(timeout=2)

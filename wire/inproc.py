@@ -85,6 +85,7 @@ def run_inprocess(mission: str = "wander", room: str = "empty", seed: int = 1,
         write_events(out, events)
         plot_run(out, room_obj, run.ctl.events.events)
     else:
+        run.ctl.close()                # an outside program (CONTROLLER=c/external) is stopped
         run.ctl.bus_trace.close()
     procs = [{"name": h.name, "pid": None, "exit_code": 0} for h in run.hosts]
     summary = build_summary(cfg, room_obj.name, stats, procs, outcome, run.t, wall, out,

@@ -100,6 +100,13 @@ class ProgramLink:
 
     # ------------------------------------------------------------------ connection
     def _spawn(self) -> None:
+        if not self.cfg.program_exe:               # in-process callers may give only PROGRAM
+            from wire import cprogram
+            from wire.config import DEFAULT_C_PROGRAM, ConfigError
+            try:
+                self.cfg.program_exe = cprogram.build(self.cfg.program or DEFAULT_C_PROGRAM)
+            except ConfigError as exc:
+                raise ProgramError(str(exc)) from None
         ours, theirs = socket.socketpair(socket.AF_UNIX, socket.SOCK_SEQPACKET)
         out = self.params.get("out_dir")
         cwd = out if out else self._tempdir()

@@ -7,9 +7,11 @@ messages go to stderr first), so `make sim CONTROLLER=c` exits 2 before any proc
 """
 from __future__ import annotations
 
+import fcntl
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 from wire.config import ConfigError
@@ -36,8 +38,11 @@ def build(source: str, compiler: str | None = None) -> str:
     target = BUILD / exe_name(src)
     cmd = ["make", "--no-print-directory", "-s", "-C", str(REPO), f"CC={cc}",
            f"C_PROGRAM={src}", str(target.relative_to(REPO))]
-    done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    BUILD.mkdir(parents=True, exist_ok=True)
+    with open(BUILD / ".lock", "w") as lock:        # two runs starting at once build in turn
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        done = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     if done.returncode != 0:
-        os.sys.stderr.write(done.stdout)
+        sys.stderr.write(done.stdout)
         raise ConfigError(f"PROGRAM={source}: does not build with the runtime (compiler output above)")
     return str(target)

@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import select
 import signal
 import socket
@@ -83,6 +84,7 @@ class ProgramLink:
         self.failed: str | None = None
         self.round_trips = self.packets_in = self.quanta = 0
         self.reports: dict = {}
+        self.program_cpu_s = None                # CONTROLLER=c: the program's own CPU, at close
         self._tmp = None
         self.socket_path = None
         self._start_failure = None
@@ -300,12 +302,16 @@ class ProgramLink:
             self.sock.close()
             self.sock = None
         self._finalizer()
+        if self.proc is not None and self.program_cpu_s is None:
+            ru = resource.getrusage(resource.RUSAGE_CHILDREN)     # the program: this host's child
+            self.program_cpu_s = round(ru.ru_utime + ru.ru_stime, 3)
         if self._tmp is not None and self.params.get("out_dir") == self._tmp.name:
             self._tmp.cleanup()
 
     def stats(self) -> dict:
         return {"controller": self.mode, "executable": self.cfg.program_exe, "quanta": self.quanta,
                 "read_round_trips": self.round_trips, "packets_in": self.packets_in,
+                "program_cpu_s": self.program_cpu_s,
                 "failed": self.failed}
 
 

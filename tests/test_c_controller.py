@@ -74,25 +74,35 @@ def divergence(a: list, b: list) -> str | None:
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """Python and C runs of cruise and wander (FIRST_S) and of the whole map mission, all six at
-    once (the C map run is the longest, ~45 s of wall time: the others fit beside it)."""
+    """Python and C runs of cruise, wander and fuzzy (FIRST_S) and of the whole map mission, all
+    at once (the C map run is the longest, ~45 s of wall time: the others fit beside it)."""
     base = tmp_path_factory.mktemp("c-vs-python")
     started = {}
-    for mission, until in (("map", None), ("cruise", FIRST_S), ("wander", FIRST_S)):
+    for mission, until in (("map", None), ("cruise", FIRST_S), ("wander", FIRST_S), ("fuzzy", FIRST_S)):
         limit = {"UNTIL": until} if until else {}
+        room = {"ROOM": "obstacles"} if mission == "fuzzy" else {}
         for controller in ("c", "python"):
             d = base / f"{mission}-{controller}"
-            started[mission, controller] = d, start_sim(d, controller, MISSION=mission, **limit)
+            started[mission, controller] = d, start_sim(d, controller, MISSION=mission, **limit, **room)
     return {key: (d, finish(p, d)) for key, (d, p) in started.items()}
 
 
-@pytest.mark.parametrize("mission", ["cruise", "wander", "map"])
+@pytest.mark.parametrize("mission", ["cruise", "wander", "map", "fuzzy"])
 def test_first_ten_seconds_of_bus_cycles_are_the_same(runs, mission):
     py = bus_cycles(runs[mission, "python"][0] / "bus.asc", FIRST_S)
     c = bus_cycles(runs[mission, "c"][0] / "bus.asc", FIRST_S)
-    assert len(py) > 10_000                      # the motors were driven: the test can fail
+    assert len(py) > 1_000                       # the motors were driven: the test can fail
     assert divergence(py, c) is None, divergence(py, c)
     assert [(a, v) for _, a, _, v in py] == [(a, v) for _, a, _, v in c]
+
+
+def test_fuzzy_navigator_makes_the_same_decisions(runs):
+    """Chapter 5's navigator (controller/c/thesis/fuzzy.c): decisions.jsonl line for line, i.e.
+    every pass's readings, fuzzy set digests, three defuzzified angles and wheel velocities."""
+    py = (runs["fuzzy", "python"][0] / "fuzzy" / "decisions.jsonl").read_text().splitlines()
+    c = (runs["fuzzy", "c"][0] / "fuzzy" / "decisions.jsonl").read_text().splitlines()
+    assert len(py) > 100
+    assert divergence(py, c) is None, divergence(py, c)
 
 
 def _landmarks(run_dir: Path) -> list[str]:

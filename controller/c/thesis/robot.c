@@ -30,6 +30,9 @@
 * left_o...) is done in the host's int, as the Python does with its unbounded integers. Floating
 * point is double, in the Python's order of operations.
 *
+* The chapter 5 fuzzy navigator (mission fuzzy) is not in the listing: fuzzy.c, beside it, with
+* what the two share in thesis.h.
+*
 * Host hooks (not in the listing) are the Python Blackboard's: rt_event for its events, rt_behaviour
 * for the arbitrator's selection, rt_result for the mission's end, rt_report for the summary's
 * map and navigation, rt_sonar_packet for sonar.csv. They cost no virtual time, as in Python.
@@ -38,6 +41,8 @@
 
 #include "includes.h"
 #include <math.h>
+
+#include "thesis.h"
 
 #define TASK_STK_SIZE      512 /* Size of each task's stacks (# of WORDS) */
 
@@ -251,7 +256,7 @@ static struct {
     int have_localised_map_node, have_reached_map_node;
 } nav;
 
-static const char *param(const char *name, const char *otherwise)
+const char *Param(const char *name, const char *otherwise)
 {
     const char *v = rt_param(name);
     return (v != NULL && v[0] != '\0') ? v : otherwise;
@@ -339,8 +344,23 @@ static void mission_result(const char *outcome, const char *reason)
     rt_result(outcome, reason);
 }
 
+static const char *missions[] = { "cruise", "wander", "light", "edge", "map", "navigate", "fuzzy" };
+
 void main (void)
 {
+    unsigned int m;
+
+    /* Host: the mission (controller/program.py main refuses an unknown one before any I/O). */
+    mission = Param("mission", "map");
+    for (m = 0; m < sizeof missions / sizeof missions[0]; m++)
+        if (strcmp(mission, missions[m]) == 0) break;
+    if (m == sizeof missions / sizeof missions[0])
+    {
+        fprintf(stderr, "unknown mission '%s' (one of cruise, wander, light, edge, map, navigate, fuzzy)\n",
+                mission);
+        rt_exit();
+    }
+
     /* Set up serial communications for com port two.
        Baud rate is set to 2400. */
     outportb(PORT1 + 1, 0);
@@ -377,7 +397,6 @@ void main (void)
     search_for_wall_behaviour_active = 0;
     navigation_behaviour_active = 0;
 
-    mission = param("mission", "map");   /* host: MISSION (controller/program.py main) */
     report_map();
     report_navigation();
 
@@ -422,7 +441,7 @@ void TaskStart(void *data)
      * the other missions are the task sets of controller/program.py MISSIONS, created in its
      * order (every task is below TaskStart, so the order changes nothing until TaskStart waits). */
     if (is_mission("navigate")) {
-        const char *path = param("map", NULL);
+        const char *path = Param("map", NULL);
         FILE *f = path ? fopen(path, "rb") : NULL;
         if (f != NULL) fclose(f);
         else {
@@ -436,28 +455,34 @@ void TaskStart(void *data)
             mission_result("failure", fields);
         }
     }
-    Create(Acquire_Sonar_Data, Acquire_Sonar_DataStk, TASK_SONAR_PRIO, TASK_SONAR_ID);
-    if (is_mission("cruise")) {
-        Create(Cruise, CruiseStk, TASK_CRUISE_PRIO, TASK_CRUISE_ID);
-        Create(Arbitrator, ArbitratorStk, TASK_ARBITRATOR_PRIO, TASK_ARBITRATOR_ID);
-    } else if (is_mission("wander") || is_mission("light")) {
-        Create(Obstacle_Avoidance, MotorStk, TASK_MOTOR_PRIO, TASK_MOTOR_ID);
-        Create(Cruise, CruiseStk, TASK_CRUISE_PRIO, TASK_CRUISE_ID);
-        Create(Arbitrator, ArbitratorStk, TASK_ARBITRATOR_PRIO, TASK_ARBITRATOR_ID);
-        if (is_mission("light"))
-            Create(Follow_Light, LightStk, TASK_LIGHT_PRIO, TASK_LIGHT_ID);
-    } else {                             /* edge, map, navigate */
-        Create(Arbitrator, ArbitratorStk, TASK_ARBITRATOR_PRIO, TASK_ARBITRATOR_ID);
-        Create(Follow_Left_Wall, LeftWallStk, TASK_LEFT_WALL_PRIO, TASK_LEFT_WALL_ID);
-        Create(Follow_Right_Wall, RightWallStk, TASK_RIGHT_WALL_PRIO, TASK_RIGHT_WALL_ID);
-        Create(Detect_Concave_Corner, ConcaveStk, TASK_CONCAVE_PRIO, TASK_CONCAVE_ID);
-        Create(Detect_Convex_Corner_Or_Door, ConvexStk, TASK_CONVEX_PRIO, TASK_CONVEX_ID);
-        Create(Search_For_Wall, Search_For_WallStk, TASK_SEARCH_FOR_WALL_PRIO,
-               TASK_SEARCH_FOR_WALL_ID);
-        if (!is_mission("edge")) {
-            Create(Mapping, MapStk, TASK_MAP_PRIO, TASK_MAP_ID);
-            Create(Navigate, NavigateStk, TASK_NAVIGATE_PRIO, TASK_NAVIGATE_ID);
-            Create(Localization, LocalizationStk, TASK_LOCALIZATION_PRIO, TASK_LOCALIZATION_ID);
+    if (is_mission("fuzzy")) {          /* fuzzy_navigator.py create_tasks */
+        if (!Fuzzy_Init()) rt_exit();
+        Create(Acquire_Sonar_Data, Acquire_Sonar_DataStk, TASK_SONAR_PRIO, TASK_SONAR_ID);
+        Create(Fuzzy_Navigator, TargetStk, TASK_TARGET_PRIO, TASK_TARGET_ID);
+    } else {
+        Create(Acquire_Sonar_Data, Acquire_Sonar_DataStk, TASK_SONAR_PRIO, TASK_SONAR_ID);
+        if (is_mission("cruise")) {
+            Create(Cruise, CruiseStk, TASK_CRUISE_PRIO, TASK_CRUISE_ID);
+            Create(Arbitrator, ArbitratorStk, TASK_ARBITRATOR_PRIO, TASK_ARBITRATOR_ID);
+        } else if (is_mission("wander") || is_mission("light")) {
+            Create(Obstacle_Avoidance, MotorStk, TASK_MOTOR_PRIO, TASK_MOTOR_ID);
+            Create(Cruise, CruiseStk, TASK_CRUISE_PRIO, TASK_CRUISE_ID);
+            Create(Arbitrator, ArbitratorStk, TASK_ARBITRATOR_PRIO, TASK_ARBITRATOR_ID);
+            if (is_mission("light"))
+                Create(Follow_Light, LightStk, TASK_LIGHT_PRIO, TASK_LIGHT_ID);
+        } else {                             /* edge, map, navigate */
+            Create(Arbitrator, ArbitratorStk, TASK_ARBITRATOR_PRIO, TASK_ARBITRATOR_ID);
+            Create(Follow_Left_Wall, LeftWallStk, TASK_LEFT_WALL_PRIO, TASK_LEFT_WALL_ID);
+            Create(Follow_Right_Wall, RightWallStk, TASK_RIGHT_WALL_PRIO, TASK_RIGHT_WALL_ID);
+            Create(Detect_Concave_Corner, ConcaveStk, TASK_CONCAVE_PRIO, TASK_CONCAVE_ID);
+            Create(Detect_Convex_Corner_Or_Door, ConvexStk, TASK_CONVEX_PRIO, TASK_CONVEX_ID);
+            Create(Search_For_Wall, Search_For_WallStk, TASK_SEARCH_FOR_WALL_PRIO,
+                   TASK_SEARCH_FOR_WALL_ID);
+            if (!is_mission("edge")) {
+                Create(Mapping, MapStk, TASK_MAP_PRIO, TASK_MAP_ID);
+                Create(Navigate, NavigateStk, TASK_NAVIGATE_PRIO, TASK_NAVIGATE_ID);
+                Create(Localization, LocalizationStk, TASK_LOCALIZATION_PRIO, TASK_LOCALIZATION_ID);
+            }
         }
     }
 
@@ -497,6 +522,7 @@ static void Report_Packet(const char *sentence, int converted)
         rt_event("protocol", fields);
     }
     for (i = 0; i < 9; i++) d[i] = distance[i];
+    if (is_mission("fuzzy")) Fuzzy_Packet();   /* fuzzy_navigator.py chains it before the host's */
     rt_sonar_packet(d);
 }
 
@@ -748,7 +774,7 @@ void Arbitrator(void *data)
     unsigned int index;
 
     data = data;
-    acceleration = (unsigned char)atoi(param("acceleration", "36"));
+    acceleration = (unsigned char)atoi(Param("acceleration", "36"));
 
     Clear_Motor_Flag_Registers();
     Reset_Motor_Counters();
@@ -1180,7 +1206,7 @@ void Set_Trapezoid_Profile_Move(unsigned int motor, INT32U distance, unsigned ch
 #define INCHES_PER_REV 8.29576
 #define COUNTS_PER_REV 2000
 
-static long Read_Actual_Counts(unsigned int motor)
+long Read_Actual_Counts(unsigned int motor)
 {
     long lsb, mid, msb, raw;
 
@@ -1326,7 +1352,7 @@ static void Convex_Pivot(void)
     double counts = 31.0 / 4 * 2 / 8.29576 * 2000;
     int ms = (int)nearbyint(counts / 4 * 4.096);   /* Python round(): half to even */
 
-    if (strcmp(param("convex_turn", "text"), "listing") == 0) OSTimeDlyHMSM(0, 0, 3, 500);
+    if (strcmp(Param("convex_turn", "text"), "listing") == 0) OSTimeDlyHMSM(0, 0, 3, 500);
     else OSTimeDlyHMSM(0, 0, (INT8U)(ms / 1000), (INT16U)(ms % 1000));
 }
 
@@ -1851,7 +1877,7 @@ void Write_Nodes_To_File(void)
 
     /* Host: a run without a directory keeps no files (controller/mapfile.py). The runtime made
      * the run directory the working directory, so the listing's names land there. */
-    if (param("out_dir", NULL) == NULL)
+    if (Param("out_dir", NULL) == NULL)
     {
         rt_event("map-written", "\"paths\": []");
         return;
@@ -1975,12 +2001,12 @@ void Navigate(void *data)
     char f[640], p[520];
     data = data;
 
-    destination_node = atoi(param("dest", "2"));
-    flip_every_pass = strcmp(param("navigate_flip", "once"), "listing") == 0;
+    destination_node = atoi(Param("dest", "2"));
+    flip_every_pass = strcmp(Param("navigate_flip", "once"), "listing") == 0;
     flipped = 0;
 
     /* The map mission starts from no map, whatever MAP says (controller/program.py main). */
-    path = is_mission("map") ? NULL : param("map", NULL);
+    path = is_mission("map") ? NULL : Param("map", NULL);
     if (path != NULL && (fptr = fopen(path, "rb")) != NULL)
     {
         if (!Read_Map(fptr, path)) { fclose(fptr); rt_exit(); return; }

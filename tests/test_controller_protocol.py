@@ -215,13 +215,16 @@ def test_a_c_program_that_crashes_after_writing_its_file(tmp_path):
     src = tmp_path / "crash.c"
     src.write_text('#include "includes.h"\nvoid main(void) { volatile int *p = 0; '
                    'FILE *f = fopen("nodes.txt", "w"); fprintf(f, "%s\\n", rt_param("mission")); '
-                   'fclose(f); outportb(0x300, 1); OSTimeDly(1); *p = 1; }\n')
+                   'fclose(f); printf("say \\"h\\\\i\\"\\t\u00e9\\n"); printf("two "); printf("parts\\n"); '
+                   'outportb(0x300, 1); OSTimeDly(1); *p = 1; }\n')
     host = Host()
     cfg = RunConfig(controller="c", program_exe=cprogram.build(str(src)), watchdog_s=10)
     link = ProgramLink(host, cfg, {"out_dir": str(tmp_path), "mission": "edge"}, io_cycle_ns=1000)
     run_two_quanta(link)
     assert_failed(host, link, "hung up, killed by SIGSEGV")
     assert (tmp_path / "nodes.txt").read_text() == "edge\n"       # files land in the run directory
+    assert [e["text"] for e in host.events.events if e["kind"] == "console"] == [
+        'say "h\\i"\t\u00e9\n', "two parts\n"]                        # one event a line
     assert host.cycles == [("out", 0x300, 1, 0)]
 
 

@@ -272,7 +272,7 @@ class ProgramLink:
             raise ProgramError(f"an event at {t} ns, before its last cycle at {self.now_ns} ns")
         self.now_ns = t
         try:
-            msg = json.loads(pkt[REC.size:].decode())
+            msg = json.loads(pkt[REC.size:].decode(errors="replace"))   # UTF-8; other bytes as U+FFFD
             op = msg["op"]
         except (ValueError, KeyError, TypeError, UnicodeDecodeError):
             raise ProgramError(f"garbage after a J record: {pkt[REC.size:REC.size + 40]!r}") from None

@@ -32,7 +32,7 @@ void json_quote(char *out, size_t cap, const char *s)
         } else if (c == '\n') {
             out[n++] = '\\';
             out[n++] = 'n';
-        } else if (c < 0x20 || c >= 0x7F) {   /* bytes beyond ASCII as \u00XX: always valid JSON */
+        } else if (c < 0x20 || c == 0x7F) {   /* control characters as \u00XX */
             n += (size_t)snprintf(out + n, cap - n, "\\u%04x", c);
         } else {
             out[n++] = (char)c;

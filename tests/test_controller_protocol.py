@@ -228,6 +228,23 @@ def test_a_c_program_that_crashes_after_writing_its_file(tmp_path):
     assert host.cycles == [("out", 0x300, 1, 0)]
 
 
+@needs_gcc
+def test_a_c_program_that_returns_to_dos_ends_quietly(tmp_path):
+    from wire import cprogram
+    src = tmp_path / "dos.c"
+    src.write_text('#include "includes.h"\nvoid main(void) { outportb(0x300, 1); OSTimeDly(1); '
+                   'printf("bye\\n"); PC_DOSReturn(); outportb(0x300, 2); }\n')
+    host = Host()
+    cfg = RunConfig(controller="c", program_exe=cprogram.build(str(src)), watchdog_s=10)
+    link = ProgramLink(host, cfg, {"out_dir": str(tmp_path)}, io_cycle_ns=1000)
+    run_two_quanta(link)
+    assert link.failed is None and link.exited and host.bb.mission_result is None
+    assert host.cycles == [("out", 0x300, 1, 0)] and link.now_ns == Q2
+    assert [(e["kind"], e.get("what", e.get("text"))) for e in host.events.events] == [
+        ("console", "bye\n"), ("protocol", "program-exited")]
+    assert link.proc.returncode == 0
+
+
 # ---------------------------------------------------------------------- make sim
 def sim(*args, timeout=120, env=None):
     return subprocess.run([sys.executable, "-m", "wire.sim", *args], cwd=REPO, capture_output=True,

@@ -19,7 +19,8 @@ and ends with E. Transport: AF_UNIX SOCK_SEQPACKET, each packet a run of the bus
 
 J objects: {"op": "console", "text"}, {"op": "event", "event": {"kind", ...}},
 {"op": "behaviour", "name"}, {"op": "result", "outcome", "reason"}, {"op": "packet", "d": [9]},
-{"op": "report", "key", "value"}, {"op": "task-returned", "task", "prio"}.
+{"op": "report", "key", "value"}, {"op": "task-returned", "task", "prio"}, {"op": "exit"} (the
+program ends, as by returning to DOS: reported, and the CPU is silent for the rest of the run).
 
 A program that breaks the protocol (garbage, a cycle outside its quantum or back in time, a read
 not last in its packet, hanging up, silence longer than `silence_s` wall seconds, or never
@@ -82,6 +83,7 @@ class ProgramLink:
         self.proc: subprocess.Popen | None = None
         self.listener: socket.socket | None = None
         self.failed: str | None = None
+        self.exited = False                      # {"op": "exit"}: the program ended by itself
         self.round_trips = self.packets_in = self.quanta = 0
         self.reports: dict = {}
         self.program_cpu_s = None                # CONTROLLER=c: the program's own CPU, at close
@@ -203,14 +205,14 @@ class ProgramLink:
         if self._start_failure is not None:
             self._fail(self._start_failure)
             self._start_failure = None
-        if self.failed is None:
+        if self.failed is None and not self.exited:
             try:
                 if self.quanta == 0:
                     self._hello()
                 self._quantum(t1)
             except ProgramError as exc:
                 self._fail(str(exc))
-        if self.failed is not None:
+        if self.failed is not None or self.exited:
             self.now_ns = max(self.now_ns, t1)     # the CPU is silent from here on
         self.quanta += 1
 
@@ -221,6 +223,9 @@ class ProgramLink:
             pkt = self._recv(f"the end of the quantum ending at {t1} ns")
             if pkt[0] == J:
                 self._json(pkt)
+                if self.exited:
+                    self.close()
+                    return
                 continue
             if len(pkt) % REC.size:
                 raise ProgramError(f"a {len(pkt)}-byte packet (records are 12 bytes): "
@@ -312,7 +317,7 @@ class ProgramLink:
         return {"controller": self.mode, "executable": self.cfg.program_exe, "quanta": self.quanta,
                 "read_round_trips": self.round_trips, "packets_in": self.packets_in,
                 "program_cpu_s": self.program_cpu_s,
-                "failed": self.failed}
+                "failed": self.failed, "exited": self.exited}
 
 
 def _cleanup(proc, listener, socket_path, socks) -> None:
@@ -380,6 +385,11 @@ def _task_returned(link, t, msg):
                       "task": str(msg["task"]), "prio": int(msg["prio"]), "t": t})
 
 
-_HOOKS = {"console": _console, "event": _event, "behaviour": _behaviour, "result": _result,
-          "packet": _packet, "report": _report, "task-returned": _task_returned}
+def _exit(link, t, msg):
+    link.exited = True
+    link.host.events({"kind": "protocol", "wire": WIRE, "what": "program-exited", "t": t})
+
+
+_HOOKS = {"exit": _exit, "console": _console, "event": _event, "behaviour": _behaviour,
+          "result": _result, "packet": _packet, "report": _report, "task-returned": _task_returned}
 

@@ -70,7 +70,8 @@ void rt_event(const char *kind, const char *json_fields);
 void rt_sonar_packet(const unsigned int distance[9]);
 void rt_report(const char *key, const char *json_value);
 
-/* Stop the program now (the rest of the run goes on with the controller silent). */
+/* End the program now, as returning to DOS did (PC_DOSReturn): its files are flushed, the host
+ * reports "program-exited" and the rest of the run goes on with the CPU silent. */
 void rt_exit(void);
 
 #ifdef __cplusplus

@@ -146,7 +146,8 @@ void rt_report_task_returned(const char *name, int prio)
 void rt_exit(void)
 {
     console_flush();
-    exit(0);
+    send_json("{\"op\": \"exit\"}");   /* the host keeps the run going, the CPU silent */
+    proto_stop();
 }
 
 /* The PC services of pc.h: the runtime owns the tick and the vectors. */

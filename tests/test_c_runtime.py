@@ -7,7 +7,9 @@ formula, preemption by a tick inside a run of I/O / a CPU burst / a busy-wait po
 that outranks its creator running at once, main delaying before OSInit, a task returning."""
 from __future__ import annotations
 
+import os
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -16,10 +18,10 @@ from controller.kernel import Kernel
 from wire.config import RunConfig
 from wire.events import EventSink
 
-pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and not __import__("os").environ.get("CI"),
+pytestmark = pytest.mark.skipif(shutil.which("gcc") is None and not os.environ.get("CI"),
                                 reason="needs gcc: apt-get install gcc make")
 
-SOURCE = "tests/c_programs/kernel_sets.c"
+SOURCE = Path(__file__).resolve().parent / "c_programs" / "kernel_sets.c"
 
 
 def read_value(port: int, t: int) -> int:
@@ -52,7 +54,7 @@ class Recorder:
 @pytest.fixture(scope="module")
 def exe():
     from wire import cprogram
-    return cprogram.build(str(__import__("pathlib").Path(SOURCE).resolve()))
+    return cprogram.build(str(SOURCE))
 
 
 def run_c(exe: str, task_set: str, until_ns: int, quantum_ns: int):

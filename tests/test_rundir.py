@@ -194,3 +194,16 @@ def test_overwrite_refused_while_a_run_still_works_in_out(tmp_path):
     finally:
         holder.kill()
         holder.wait()
+
+
+def test_a_parent_made_meanwhile_by_a_run_beside_it_is_no_error(tmp_path, monkeypatch):
+    """Two launchers making OUT=<new parent>/a and <new parent>/b at the same moment (a campaign
+    starts runs side by side): the one whose mkdir of the parent finds it made by the other goes
+    on. The race is replayed: the parent exists, but was missing when the run looked."""
+    import wire.rundir as rundir
+    parent = tmp_path / "new"
+    parent.mkdir()
+    real = os.path.lexists
+    monkeypatch.setattr(rundir.os.path, "lexists", lambda p: False if Path(p) == parent else real(p))
+    out = prepare(parent / "run", socket=False)
+    assert out.is_dir() and stat.S_IMODE(os.stat(out).st_mode) == 0o700

@@ -139,7 +139,11 @@ def _make(out: Path) -> None:
     """Missing parents at most 0755, OUT itself 0700 (chmod: the umask only takes bits away)."""
     missing = [p for p in [out, *out.parents] if not os.path.lexists(p)]
     for p in reversed(missing):
-        os.mkdir(p, DIR_MODE if p == out else PARENT_MODE)
+        try:
+            os.mkdir(p, DIR_MODE if p == out else PARENT_MODE)
+        except FileExistsError:
+            if p == out or not os.path.isdir(p):    # a parent made meanwhile by a run beside us is fine
+                raise
     fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     try:
         os.fchmod(fd, DIR_MODE)

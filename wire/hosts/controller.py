@@ -67,7 +67,7 @@ class ControllerHost:
                   **cfg.extra}                  # behaviour options for experiments (e.g. fuzzy_rules)
         self.progress = None               # set by wire.proc: beats while waiting for a program
         if cfg.controller == "python":
-            self.kernel = Kernel(self, tick_hz=200, io_cycle_ns=plat["isa"]["cycle_ns"])
+            self.kernel = Kernel(self, tick_hz=200, io_cycle_ns=plat["isa"]["cycle_ns"], events=self.events)
             self.kernel.start(lambda k: program.main(k, self.bb, cfg.mission, params))
             self.cpu = self.kernel
         else:                              # README "Bring your own controller"

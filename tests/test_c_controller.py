@@ -72,6 +72,13 @@ def divergence(a: list, b: list) -> str | None:
     return f"first divergence at cycle {n} of {len(a)} / {len(b)}:\n" + "\n".join(rows)
 
 
+def busdiff(a: Path, b: Path, until_s: float | None = None) -> str:
+    """`python -m wire.busdiff`'s account of where two traces part (for a failure's message)."""
+    args = [sys.executable, "-m", "wire.busdiff", str(a), str(b)]
+    args += ["--until", str(until_s)] if until_s else []
+    return subprocess.run(args, cwd=ROOT, text=True, capture_output=True).stdout
+
+
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
     """Python and C runs of cruise, wander and fuzzy (FIRST_S) and of the whole map mission, all
@@ -89,10 +96,10 @@ def runs(tmp_path_factory):
 
 @pytest.mark.parametrize("mission", ["cruise", "wander", "map", "fuzzy"])
 def test_first_ten_seconds_of_bus_cycles_are_the_same(runs, mission):
-    py = bus_cycles(runs[mission, "python"][0] / "bus.asc", FIRST_S)
-    c = bus_cycles(runs[mission, "c"][0] / "bus.asc", FIRST_S)
+    a, b = runs[mission, "python"][0] / "bus.asc", runs[mission, "c"][0] / "bus.asc"
+    py, c = bus_cycles(a, FIRST_S), bus_cycles(b, FIRST_S)
     assert len(py) > 1_000                       # the motors were driven: the test can fail
-    assert divergence(py, c) is None, divergence(py, c)
+    assert divergence(py, c) is None, divergence(py, c) + "\n" + busdiff(a, b, FIRST_S)
     assert [(a, v) for _, a, _, v in py] == [(a, v) for _, a, _, v in c]
 
 
@@ -125,6 +132,6 @@ def test_map_mission_gives_the_same_landmarks_and_map(runs):
 
 def test_whole_map_mission_bus_trace_is_the_same(runs):
     """Stronger than the issue asks: every cycle of the whole map mission (~900 000)."""
-    py = bus_cycles(runs["map", "python"][0] / "bus.asc")
-    c = bus_cycles(runs["map", "c"][0] / "bus.asc")
-    assert divergence(py, c) is None, divergence(py, c)
+    a, b = runs["map", "python"][0] / "bus.asc", runs["map", "c"][0] / "bus.asc"
+    py, c = bus_cycles(a), bus_cycles(b)
+    assert divergence(py, c) is None, divergence(py, c) + "\n" + busdiff(a, b)

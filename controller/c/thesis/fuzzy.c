@@ -26,6 +26,10 @@
 
 #include "thesis.h"
 
+/* The Python's roundings, operation by operation: no a * b + c fused into one rounding, whatever
+ * -march the program is built with (numpy's own loops contract nothing for these operations). */
+#pragma GCC optimize ("fp-contract=off")
+
 #define LEFT    1
 #define RIGHT   0
 #define FORWARD 0

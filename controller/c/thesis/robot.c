@@ -44,6 +44,10 @@
 
 #include "thesis.h"
 
+/* Double arithmetic rounds as the Python's does, operation by operation: no a * b + c fused into
+ * one rounding, whatever -march the program is built with. */
+#pragma GCC optimize ("fp-contract=off")
+
 #define TASK_STK_SIZE      512 /* Size of each task's stacks (# of WORDS) */
 
 #define TASK_START_ID      0   /* Application tasks IDs */

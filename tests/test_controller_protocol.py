@@ -116,6 +116,12 @@ def test_a_python_client_speaks_the_protocol(tmp_path):
 
     def client(s):
         seen["params"] = hello(s)
+        second = socket.socket(socket.AF_UNIX, socket.SOCK_SEQPACKET)
+        try:
+            second.connect(str(tmp_path / "controller.sock"))
+            seen["second"] = "connected"
+        except OSError as exc:
+            seen["second"] = type(exc).__name__
         t1 = quantum(s)
         s.send(rec("W", 0x80, 0x303, 0) + rec("W", 0x01, 0x302, 1000) + rec("R", 0, 0x2FD, 2000))
         answer = s.recv(65536)
@@ -145,6 +151,7 @@ def test_a_python_client_speaks_the_protocol(tmp_path):
     assert host.bb.mission_result == ("success", "done")
     assert host.packets == [(3e-06, list(range(9)))] and link.reports == {"map": [1]}
     assert link.now_ns == Q2 + 500 and seen["stop"] == b"S"
+    assert seen["second"] == "FileNotFoundError"        # one program at a time
     assert not (tmp_path / "controller.sock").exists()
 
 

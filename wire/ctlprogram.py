@@ -150,6 +150,8 @@ class ProgramLink:
             if select.select([self.listener], [], [], min(1.0, left))[0]:
                 self.sock, _ = self.listener.accept()
                 self._socks.append(self.sock)
+                self.listener.close()              # one program: a second one is refused at once
+                os.unlink(self.socket_path)
                 return
             if progress is not None:
                 progress.waiting("program connect")    # a wait the watchdog must not end

@@ -443,7 +443,19 @@ void TaskStart(void *data)
     /* The printed TaskStart creates Acquire_Sonar_Data, Arbitrator, Follow_Left_Wall,
      * Follow_Right_Wall, Detect_Concave_Corner and (on the lost page) the rest of the map set;
      * the other missions are the task sets of controller/program.py MISSIONS, created in its
-     * order (every task is below TaskStart, so the order changes nothing until TaskStart waits). */
+     * order (every task is below TaskStart, so the order changes nothing until TaskStart waits).
+     * As printed, between the sonar's create and the Arbitrator's, the other behaviours are
+     * commented out (Edge_Following is defined nowhere in the listing):
+     *
+     *   OSTaskCreateExt(Obstacle_Avoidance, (void *)0, &MotorStk[TASK_STK_SIZE-1], TASK_MOTOR_PRIO,
+     *                   TASK_MOTOR_ID, &MotorStk[0], TASK_STK_SIZE, (void *)0,
+     *                   OS_TASK_OPT_STK_CHK | OS_TASK_OPT_STK_CLR);
+     *   OSTaskCreateExt(Cruise, ... TASK_CRUISE_PRIO, TASK_CRUISE_ID, &CruiseStk[0], ...);
+     *   OSTaskCreateExt(Follow_Light, ... TASK_LIGHT_PRIO, TASK_LIGHT_ID, &LightStk[0], ...);
+     *   OSTaskCreateExt(Goto_Target, ... TASK_TARGET_PRIO, TASK_TARGET_ID, &TargetStk[0], ...);
+     *   OSTaskCreateExt(Edge_Following, (void *)0, &EdgeStk[TASK_STK_SIZE-1], TASK_EDGE_PRIO,
+     *                   TASK_EDGE_ID, &LightStk[0], TASK_STK_SIZE, (void *)0, ...);
+     */
     if (is_mission("navigate")) {
         const char *path = Param("map", NULL);
         FILE *f = path ? fopen(path, "rb") : NULL;

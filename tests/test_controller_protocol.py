@@ -277,11 +277,12 @@ def test_make_sim_controller_c_runs_the_example_end_to_end(tmp_path):
 
 @needs_gcc
 def test_make_sim_controller_external_with_the_runtime_connecting(tmp_path):
+    """TRACE=0: the run keeps no traces, the socket is still OUT/controller.sock as printed."""
     from wire import cprogram
     exe = cprogram.build(str(REPO / "controller/c/examples/cruise.c"))
     out = tmp_path / "ext"
     p = subprocess.Popen([sys.executable, "-m", "wire.sim", "CONTROLLER=external", "MISSION=cruise",
-                          "ROOM=empty", "UNTIL=2", f"OUT={out}"], cwd=REPO, stdout=subprocess.PIPE,
+                          "ROOM=empty", "UNTIL=2", "TRACE=0", f"OUT={out}"], cwd=REPO, stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True)
     line = ""
     while "controller program:" not in line:

@@ -122,12 +122,13 @@ class ProgramLink:
         self._socks.append(ours)
 
     def _tempdir(self) -> str:
+        """A directory of our own when the run keeps none (TRACE=0, tests): removed at close."""
         self._tmp = tempfile.TemporaryDirectory(prefix="robot-c-")
-        self.params["out_dir"] = self._tmp.name
         return self._tmp.name
 
     def _listen(self) -> None:
-        out = self.params.get("out_dir") or self._tempdir()
+        # OUT even when the run keeps no traces (TRACE=0): the launcher printed OUT/controller.sock
+        out = self.cfg.out_dir or self.params.get("out_dir") or self._tempdir()
         path = str(Path(out) / "controller.sock")
         if len(path.encode()) > 107:
             raise ProgramError(f"socket path too long for AF_UNIX: {path}")
@@ -312,8 +313,9 @@ class ProgramLink:
         if self.proc is not None and self.program_cpu_s is None:
             ru = resource.getrusage(resource.RUSAGE_CHILDREN)     # the program: this host's child
             self.program_cpu_s = round(ru.ru_utime + ru.ru_stime, 3)
-        if self._tmp is not None and self.params.get("out_dir") == self._tmp.name:
+        if self._tmp is not None:
             self._tmp.cleanup()
+            self._tmp = None
 
     def stats(self) -> dict:
         return {"controller": self.mode, "executable": self.cfg.program_exe, "quanta": self.quanta,

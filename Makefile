@@ -7,14 +7,14 @@ STAMP  := $(VENV)/.installed
 # make sim forwards the known variables (from the command line or the environment) and every other
 # command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
 # ones instead of make dropping it. Values are passed unexpanded and single-quoted (OUT with spaces).
-SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG
-MAKE_VARS := PYTHON SONAR_PORT BUS MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
+SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG VIEW PAUSED CONSOLE
+MAKE_VARS := PYTHON SONAR_PORT BUS RUN MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
 CMDLINE_VARS = $(foreach v,$(.VARIABLES),$(if $(filter command line,$(origin $(v))),$(v)))
 shell_quote = '$(subst ','\'',$(1))'
 SIM_ARGS = $(strip $(foreach v,$(filter-out $(CMDLINE_VARS),$(SIM_VARS)),$(if $(value $(v)),$(call shell_quote,$(v)=$(value $(v))))) \
            $(foreach v,$(filter-out $(MAKE_VARS),$(CMDLINE_VARS)),$(call shell_quote,$(v)=$(value $(v)))))
 
-.PHONY: sim test conformance bench clean
+.PHONY: sim view test conformance bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,6 +27,11 @@ $(STAMP): pyproject.toml
 # Scripts that need it as a status run $(PY) -m wire.sim directly.
 sim: $(STAMP)
 	@$(PY) -m wire.sim $(SIM_ARGS); status=$$?; echo "exit status $$status"; exit $$status
+
+# RUN=<run directory>: the page over a finished run (URL printed; Ctrl-C ends)
+view: $(STAMP)
+	@test -n '$(RUN)' || { echo "make view: give RUN=<run directory>, e.g. make view RUN=runs/<run>"; exit 2; }
+	@$(PY) -m wire.view $(call shell_quote,$(RUN))
 
 test: $(STAMP)
 	$(PY) -m pytest

@@ -63,6 +63,9 @@ class RunConfig:
     vcd: bool = False                     # wires.vcd (VCD=1; with tracing on)
     bus_format: str = "asc"
     watchdog_s: float = 30.0              # the launcher ends a run no process advances in (wall s)
+    view: bool = False                    # VIEW=1: the live page (wire/view.py), fed by taps
+    paused: bool = False                  # PAUSED=1: the world waits before its first quantum
+    console: bool = False                 # CONSOLE=1: the listing's printf shown live
     extra: dict = field(default_factory=dict)
 
     @property
@@ -230,6 +233,9 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         cfg.trace = _switch("TRACE", v["TRACE"])
     if v.get("VCD"):
         cfg.vcd = _switch("VCD", v["VCD"])
+    for name in ("VIEW", "PAUSED", "CONSOLE"):        # watching and control: no trace changes
+        if v.get(name):
+            setattr(cfg, name.lower(), _switch(name, v[name]))
     return cfg
 
 

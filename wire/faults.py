@@ -216,11 +216,18 @@ class FaultSet:
     live: dict[str, list[_Live]] = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.faults:
-            import numpy as np             # only a run with faults pays numpy's import
         for f in self.faults:
-            rng = np.random.default_rng([self.seed, zlib.crc32(f.id.encode())])
-            self.live.setdefault(f.wire, []).append(_Live(f, rng))
+            self._arm(f)
+
+    def _arm(self, f: Fault) -> None:
+        import numpy as np                 # only a run with faults pays numpy's import
+        rng = np.random.default_rng([self.seed, zlib.crc32(f.id.encode())])
+        self.live.setdefault(f.wire, []).append(_Live(f, rng))
+
+    def add(self, f: Fault) -> None:
+        """A fault injected live: armed as if it had been in the file (same generator)."""
+        self.faults.append(f)
+        self._arm(f)
 
     @classmethod
     def from_config(cls, cfg, events) -> "FaultSet":

@@ -89,7 +89,16 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         from wire.hosts.world import WorldHost, run_world
         host = WorldHost(cfg, room())
         chans = {n: ch(n, n) for n in BOARDS}
-        return host, lambda: run_world(host, chans, cfg, progress), None
+        control = None
+        if "control" in fds:                  # VIEW or PAUSED: pause, step, SPEED, live faults
+            from wire.control import WorldControl
+            control = WorldControl(fds["control"], cfg, host, out, progress)
+        if cfgd.get("view_sock"):
+            from wire.tap import Tap, TappedProgress, world_snapshot
+            progress = TappedProgress(progress, Tap(cfgd["view_sock"]), world_snapshot(host, control))
+            if control is not None:
+                control.progress = progress
+        return host, lambda: run_world(host, chans, cfg, progress, control), None
     if name == "sonar-board":
         from wire.hosts.sonar import SonarHost, SonarLine, run_sonar
         tick, frames = ch("tick", "world"), ch("frames", "controller")
@@ -124,6 +133,12 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         from wire.canbus import MonitorServer
         monitor = MonitorServer(str(out / "bus.sock"))
         host.bus_trace.listeners.append(monitor.publish)
+    if cfg.console:                           # CONSOLE=1: the listing's printf, live
+        from wire.tap import console_echo
+        console_echo(host, lambda text: (sys.stdout.write(text), sys.stdout.flush()))
+    if cfgd.get("view_sock"):
+        from wire.tap import Tap, TappedProgress, controller_snapshot
+        progress = TappedProgress(progress, Tap(cfgd["view_sock"]), controller_snapshot(host))
     world, frames = ch("tick", "world"), ch("frames", "sonar")
     return host, lambda: run_controller(host, world, frames, cfg, progress), monitor
 

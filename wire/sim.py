@@ -25,6 +25,7 @@ from pathlib import Path
 
 from wire import progress
 from wire.channel import Channel
+from wire.console import ConsoleProgress
 from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
 from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST
@@ -40,7 +41,8 @@ NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"
 PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at to show itself
 CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
-             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG"]
+             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG",
+             "VIEW", "PAUSED", "CONSOLE"]
 
 
 HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
@@ -63,6 +65,10 @@ HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Run
     ("TRACE", "0 turns off bus.<BUSLOG>, serial.log and wires.vcd", "1"),
     ("VCD", "1 writes wires.vcd, the pin-level waveforms", "0"),
     ("BUSLOG", "bus trace format: asc, blf, log or csv (csv loses direction and channel)", "asc"),
+    ("VIEW", "1 serves the live page on 127.0.0.1 (URL printed, and in OUT/attach.json)", "0"),
+    ("PAUSED", "1 starts paused until resumed from the page or `python -m wire.view control OUT "
+               "resume` (serves the page too)", "0"),
+    ("CONSOLE", "1 shows the listing's printf output live", "0"),
 ]
 
 
@@ -129,15 +135,21 @@ class Launcher:
         self.cpu_s: dict[str, float] = {}
         self.watchdog = Watchdog(self.parts / "progress",
                                  limit_for(cfg.speed, cfg.quantum_ns, cfg.watchdog_s))
+        self.console = ConsoleProgress(self.parts / "progress", cfg.limit_s)
+        self.view = None                   # VIEW=1 / PAUSED=1: wire.view.LiveView
 
     def spawn(self) -> None:
         self.parts.mkdir(parents=True, exist_ok=True)
         cfg_file = self.parts / "config.json"
         progress.create(self.parts / "progress")
+        if self.cfg.view or self.cfg.paused:
+            from wire.view import LiveView
+            self.view = LiveView(self.parts, self.room, self.cfg)
         cfg_file.write_text(json.dumps({"run": self.cfg.to_dict(), "out_dir": str(self.out),
                                         "argv": self.argv,
                                         "room_path": self.cfg.room,
-                                        "progress": str(self.parts / "progress")}))
+                                        "progress": str(self.parts / "progress"),
+                                        "view_sock": self.view.sock_address if self.view else None}))
         ticks = {n: Channel.pair(n) for n in NAMES[1:]}
         bus = {n: Channel.pair(n) for n in ("locomotion-board", "light-board")}
         frames = Channel.pair("frames")            # sonar-board -> controller
@@ -158,6 +170,8 @@ class Launcher:
                            "bus-locomotion": bus["locomotion-board"][0].fileno(),
                            "bus-light": bus["light-board"][0].fileno()},
         }
+        if self.view is not None:
+            fds["world"]["control"] = self.view.control_r
         for name in NAMES:
             cmd = [sys.executable, "-m", "wire.proc", name, "--config", str(cfg_file)]
             cmd += [f"--fd={k}={v}" for k, v in fds[name].items()]
@@ -168,6 +182,8 @@ class Launcher:
             ch.close()
         for fd in (line_m, line_s, mon_m, mon_s):
             os.close(fd)
+        if self.view is not None:
+            self.view.child_started()
 
     def supervise(self) -> str | None:
         """Wait for every process (woken by its exit, a signal or the watchdog's second);
@@ -198,6 +214,7 @@ class Launcher:
                                                  len(self.exit_order) == len(self.procs)):
                     failure = self._died(lost[0], EXIT_PEER_LOST)
                     self.terminate_all()
+                self.console.tick()
                 stuck = self.watchdog.check({n: p.pid for n, p in self.procs.items()
                                              if p.returncode is None})
                 if stuck and failure is None:
@@ -276,6 +293,16 @@ class Launcher:
         return stats, events
 
 
+def write_attach(launcher: Launcher) -> None:
+    """OUT/attach.json: the live run's attach points, for scripts (README, *Watching a run*)."""
+    out, view = launcher.out, launcher.view
+    attach = {"sonar_line": launcher.line_path, "sonar_monitor": launcher.monitor_path,
+              "bus_monitor": str(out / "bus.sock") if launcher.cfg.trace else None,
+              "view": view.url if view else None,
+              "control": view.url + "api/control" if view else None}
+    (out / "attach.json").write_text(json.dumps(attach, indent=1) + "\n")
+
+
 def command_started_at() -> float:
     """When this process started, on CLOCK_BOOTTIME (the clock of /proc/<pid>/stat)."""
     start_ticks = int(Path("/proc/self/stat").read_text().rsplit(")", 1)[1].split()[19])
@@ -347,8 +374,17 @@ def main(argv=None) -> int:
     print(f"sonar monitor: {launcher.monitor_path}")
     if cfg.trace:
         print(f"bus monitor: {out / 'bus.sock'}   (python -m can.logger -i robotbus -c {out / 'bus.sock'})")
+    if launcher.view is not None:
+        print(f"view: {launcher.view.url}")
+    write_attach(launcher)
+    if cfg.paused:
+        print(f"paused before the first quantum: resume from the page or with "
+              f"python -m wire.view control {out} resume")
     sys.stdout.flush()
     failure = launcher.supervise()
+    if launcher.view is not None:
+        launcher.view.close()
+    launcher.console.notice("writing the run's files (events.jsonl, trajectory.png, summary.json) ...")
     wall = time.monotonic() - wall0
     stats, events = launcher.collect()
     wstats = stats.get("world", {})
@@ -361,6 +397,8 @@ def main(argv=None) -> int:
     events["launcher"] = [{"t": virtual_ns / 1e9, "kind": "process", "name": p["name"],
                            "exit_code": p["exit_code"]} for p in processes]
     outcome = decide_outcome(cfg, stats, wstats.get("stop", "lost"), failure)
+    if (out / "faults.toml").is_file():        # faults injected live: the file replays the run
+        cfg.faults = str((out / "faults.toml").resolve())
     pin_parts = [launcher.parts / f"{n}.pins" for n in PIN_HOSTS]
     if cfg.trace and cfg.vcd and all(p.exists() for p in pin_parts):
         write_vcd(out / "wires.vcd", [load_pins(p) for p in pin_parts])

@@ -50,6 +50,9 @@ class Watchdog:
             return None
         beats = tuple(slot["beats"] for slot in self.last.values())
         now = self.clock()
+        if self.last.get("world", {}).get("waiting") == "paused":   # held by run control
+            self.beats, self.since = beats, now
+            return None
         if beats != self.beats:
             self.beats, self.since = beats, now
             return None

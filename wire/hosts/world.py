@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import select
-import sys
 import time
 from pathlib import Path
 
@@ -78,6 +77,12 @@ class WorldHost:
             self.events(ev)
         if t1 % TRAJECTORY_PERIOD_NS == 0:
             self._sample(t1)
+
+    def add_fault(self, fault) -> None:
+        """A fault injected live (wire/control.py) on one of the world's wires."""
+        self.faults.add(fault)
+        self._slip = self.faults.wires("encoder-left", "encoder-right")
+        self._stall = self.faults.wires("motor-left", "motor-right")
 
     def _step_slipping(self, t0: int, t1: int) -> None:
         """`step` with `slip` faults on the encoders: each millisecond's counts checked."""
@@ -207,20 +212,25 @@ class Pacer:
         return (t_ns / S) / max(1e-9, time.monotonic() - self.wall0)
 
 
-def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgress()) -> None:
+def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgress(),
+              control=None) -> None:
     """Per quantum: tick the sonar board if it has an event due, step the physics, hand the
     locomotion board its encoder counts, then answer pings and LDR queries until the board (and the
     sonar board, when ticked) report DONE. The controller is not ticked: it runs ahead on its own
-    (wire/hosts/controller.py) and its status reaches the world on the locomotion board's DONE."""
+    (wire/hosts/controller.py) and its status reaches the world on the locomotion board's DONE.
+    `control` (wire/control.py, with VIEW or PAUSED) gates each quantum: pause, step, SPEED, live
+    faults. The console's progress line is the launcher's (wire/console.py)."""
     limit, q = cfg.limit_ns, cfg.quantum_ns
     loco, sonar = chans["locomotion-board"], chans["sonar-board"]
     by_fd = {ch.fileno(): (name, ch) for name, ch in chans.items() if name != "controller"}
-    pacer, show = Pacer(cfg.speed), sys.stderr.isatty()
+    pacer = control.pacer if control is not None else Pacer(cfg.speed)
     held: list[tuple[int, Channel]] = []          # LDR queries from a quantum the world has not stepped
     t, stop = 0, "limit"
     host.virtual_ns = 0
     host.first_quantum_at = time.clock_gettime(time.CLOCK_BOOTTIME)     # start-up, for the summary
     while t < limit:
+        if control is not None:
+            control.gate(t)
         pacer.wait(t)
         t1 = t + q
         pending = {"locomotion-board"}
@@ -255,14 +265,8 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
                     host.sonar_done(msg[1:])
         t = host.virtual_ns = t1
         progress.at(t, "")
-        if show and t % S == 0:
-            sys.stderr.write(f"\r  t = {t / S:7.1f} s virtual   {pacer.rtf(t):6.1f}x real time   "
-                             f"behaviour {host.behaviour:<24}")
-            sys.stderr.flush()
         if stop != "limit":
             break
-    if show:
-        sys.stderr.write("\n")
     host.stop = stop
     host.loop_wall_s = time.monotonic() - pacer.wall0     # first quantum to last (SPEED's check)
     for ch in chans.values():

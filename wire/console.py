@@ -1,0 +1,64 @@
+"""The launcher's progress line: virtual time against the mission's limit, %, ETA, real-time factor.
+
+Read from the world's progress slot (wire/progress.py), so it costs the run nothing. On a terminal
+it is one line redrawn every second from the first; otherwise (a log, CI) a plain line every
+PLAIN_PERIOD_S. `notice` prints a line of its own (e.g. while the run's files are written).
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from wire import progress
+
+PLAIN_PERIOD_S = 5.0
+
+
+def clock(seconds: float) -> str:
+    seconds = max(0, int(round(seconds)))
+    h, rest = divmod(seconds, 3600)
+    return f"{h}:{rest // 60:02d}:{rest % 60:02d}" if h else f"{rest // 60}:{rest % 60:02d}"
+
+
+class ConsoleProgress:
+    def __init__(self, slots: Path, limit_s: float, stream=None, tty: bool | None = None):
+        self.slots, self.limit_s = slots, limit_s
+        self.stream = stream or sys.stderr
+        self.tty = self.stream.isatty() if tty is None else tty
+        self.period = 1.0 if self.tty else PLAIN_PERIOD_S
+        self.wall0 = time.monotonic()
+        self.next_at = self.wall0 + 1.0          # the first line after the first second
+        self.drawn = False
+
+    def line(self, t: float, waiting: str, elapsed: float) -> str:
+        pct = 100.0 * t / self.limit_s if self.limit_s else 0.0
+        rtf = t / elapsed if elapsed > 0 else 0.0
+        eta = (self.limit_s - t) / rtf if rtf > 0 else None
+        state = "   paused" if waiting == "paused" else ""
+        return (f"  t = {t:7.1f} / {self.limit_s:g} s virtual ({pct:5.1f} %)   "
+                f"ETA {clock(eta) if eta is not None else '--:--'}   {rtf:6.1f}x real time{state}")
+
+    def tick(self) -> None:
+        now = time.monotonic()
+        if now < self.next_at:
+            return
+        self.next_at = now + self.period
+        try:
+            world = progress.read(self.slots)["world"]
+        except (OSError, ValueError):
+            return
+        text = self.line(world["t"], world["waiting"], now - self.wall0)
+        if self.tty:
+            self.stream.write("\r" + text + "\x1b[K")
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+        self.drawn = True
+
+    def notice(self, text: str) -> None:
+        if self.drawn and self.tty:
+            self.stream.write("\n")
+        self.drawn = False
+        self.stream.write(f"  {text}\n")
+        self.stream.flush()

@@ -158,8 +158,8 @@ class WorldControl:
             self.paused, self.steps = True, 0
         elif what == "resume":
             self.paused, self.steps = False, 0
-        elif what == "step":
-            self.paused, self.steps = True, int(cmd["quanta"])
+        elif what == "step":                # steps asked for in a row add up
+            self.paused, self.steps = True, self.steps + int(cmd["quanta"])
         elif what == "speed":
             self.pacer.speed = float(cmd["speed"])
             self.pacer.rebase(self.t)

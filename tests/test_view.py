@@ -1,0 +1,179 @@
+"""Watching a run (wire/view.py, wire/tap.py, wire/control.py), without a browser: the replay's data
+is the run directory's, a live run with the page watching and controlled makes the same traces
+as one without, a fault injected live replays exactly with FAULTS=<run>/faults.toml, and clients
+that misbehave cost the run nothing. (tests/test_view_browser.py drives the page itself.)"""
+from __future__ import annotations
+
+import csv
+import json
+import os
+import socket
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+from wire.config import ConfigError, from_variables
+from wire.control import check_command
+from wire.console import ConsoleProgress
+from wire.view import Server, make_app, replay_payload
+
+ROOT = Path(__file__).resolve().parents[1]
+TRACES = ("bus.asc", "serial.log", "events.jsonl", "sonar.csv", "trajectory.csv")
+
+
+def sim(*args: str, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "wire.sim", *args], cwd=ROOT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+def wait_for(path: Path, timeout: float = 20.0) -> None:
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        assert time.monotonic() < deadline, f"{path} never appeared"
+        time.sleep(0.05)
+
+
+def post(url: str, body: bytes) -> tuple[int, dict]:
+    req = urllib.request.Request(url, data=body, method="POST")
+    try:
+        with urllib.request.urlopen(req, timeout=5) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read())
+
+
+def world_t(view: str, timeout: float = 30.0) -> float:
+    """The world's virtual time as the page's stream gives it (once the world has started)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with urllib.request.urlopen(view + "api/stream", timeout=5) as r:
+                for line in r:
+                    if line.startswith(b"data:"):
+                        msg = json.loads(line[5:])
+                        if msg.get("world"):
+                            return msg["world"]["t"]
+        except TimeoutError:
+            continue
+    raise AssertionError("no world update")
+
+
+def test_variables_are_switches_and_commands_are_checked():
+    cfg = from_variables({"VIEW": "1", "PAUSED": "1", "CONSOLE": "1"})
+    assert cfg.view and cfg.paused and cfg.console
+    for name in ("VIEW", "PAUSED", "CONSOLE"):
+        with pytest.raises(ConfigError, match=f"{name}='2': must be 1 or 0"):
+            from_variables({name: "2"})
+    assert check_command({"cmd": "step"}) == {"cmd": "step", "quanta": 1}
+    assert check_command({"cmd": "speed", "speed": 2}) == {"cmd": "speed", "speed": 2.0}
+    for bad in ({}, [], {"cmd": "format-disk"}, {"cmd": "speed", "speed": 1e9},
+                {"cmd": "speed", "speed": float("nan")}, {"cmd": "step", "quanta": 0},
+                {"cmd": "fault", "wire": "isa-bus", "kind": "glitch"},       # not a world wire
+                {"cmd": "fault", "wire": "sonar-echo", "kind": "stall"},
+                {"cmd": "fault", "wire": "motor-left", "kind": "stall", "start": 3}):
+        with pytest.raises(ConfigError):
+            check_command(bad)
+
+
+def test_progress_line_gives_limit_percent_eta_and_rtf():
+    p = ConsoleProgress(Path("/nonexistent"), 120.0, tty=False)
+    line = p.line(30.0, "", 10.0)
+    assert "t =    30.0 / 120 s virtual ( 25.0 %)" in line
+    assert "ETA 0:30" in line and "3.0x real time" in line
+    assert p.line(30.0, "paused", 10.0).endswith("paused")
+
+
+def test_replay_serves_the_run_directory_files(tmp_path):
+    from wire.inproc import run_inprocess
+    out = tmp_path / "run"
+    run_inprocess("wander", "empty", seed=1, until_s=3, out_dir=out)
+    data = replay_payload(out)
+    with open(out / "trajectory.csv") as fh:
+        rows = list(csv.reader(fh))[1:]
+    assert [[f"{r[0]:.1f}", f"{r[1]:.4f}", f"{r[2]:.4f}", f"{r[3]:.2f}", r[4]] for r in data["trajectory"]] == rows
+    with open(out / "sonar.csv") as fh:
+        assert [[float(r[0]), *map(int, r[1:])] for r in list(csv.reader(fh))[1:]] == data["sonar"]
+    assert len(data["events"]) == len((out / "events.jsonl").read_text().splitlines())
+    assert data["room"]["walls"] and len(data["mounts"]) == 9
+    server = Server(make_app(data)).start()
+    try:
+        assert server.url.startswith("http://127.0.0.1:")
+        with urllib.request.urlopen(server.url, timeout=5) as r:
+            assert b'<svg id="room"' in r.read()
+        with urllib.request.urlopen(server.url + "api/run", timeout=5) as r:
+            assert json.loads(r.read())["trajectory"] == json.loads(json.dumps(data["trajectory"]))
+        assert post(server.url + "api/control", b'{"cmd": "pause"}')[0] == 404
+    finally:
+        server.stop()
+    bad = subprocess.run([sys.executable, "-m", "wire.view", str(tmp_path / "nothing")],
+                         capture_output=True, text=True, cwd=ROOT, timeout=30)
+    assert bad.returncode == 2 and bad.stderr.startswith("view: ") and len(bad.stderr.splitlines()) == 1
+
+
+def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):
+    """PAUSED=1 VIEW=1: the run waits; garbage, vanished and surplus clients change nothing;
+    10 single steps and a step of 490 quanta take the world exactly to 2.5 s (driving); a motor stall
+    injected there and switched off 0.4 s later is in faults.toml, and a run without the page,
+    given that file, makes byte-identical traces."""
+    live = tmp_path / "live"
+    p = sim("MISSION=wander", "ROOM=empty", "UNTIL=4", "VIEW=1", "PAUSED=1", f"OUT={live}")
+    try:
+        wait_for(live / "attach.json")
+        attach = json.loads((live / "attach.json").read_text())
+        view, ctl = attach["view"], attach["control"]
+        assert view.startswith("http://127.0.0.1:") and ctl == view + "api/control"
+        assert attach["sonar_line"].startswith("/dev/pts/") and attach["bus_monitor"].endswith("bus.sock")
+        time.sleep(1.0)
+        assert world_t(view) == 0.0                       # paused before the first quantum
+        host, port = view[len("http://"):].rstrip("/").split(":")
+        for junk in (b"\x00\xff garbage\r\n\r\n", b"GET /api/stream HTTP/1.1\r\nHost: x\r\n\r\n"):
+            with socket.create_connection((host, int(port))) as s:   # sent, then vanished
+                s.sendall(junk)
+        streams = [urllib.request.urlopen(view + "api/stream", timeout=5) for _ in range(16)]
+        with pytest.raises(urllib.error.HTTPError, match="503"):
+            urllib.request.urlopen(view + "api/stream", timeout=5)
+        for s in streams:
+            s.close()
+        assert post(ctl, b"not json")[0] == 400
+        assert post(ctl, b'{"cmd": "step", "quanta": "many"}')[0] == 400
+        assert post(ctl, b"x" * 10_000)[0] == 413
+        for _ in range(10):
+            assert post(ctl, b'{"cmd": "step"}') == (200, {"ok": True})
+        assert post(ctl, b'{"cmd": "step", "quanta": 490}')[0] == 200
+        deadline = time.monotonic() + 20
+        while (t := world_t(view)) != 2.5:
+            assert time.monotonic() < deadline, f"the world did not stop at 2.5 s (at {t} s)"
+            time.sleep(0.1)
+        assert post(ctl, json.dumps({"cmd": "fault", "wire": "motor-left", "kind": "stall"}).encode())[0] == 200
+        assert post(ctl, b'{"cmd": "step", "quanta": 80}')[0] == 200
+        while world_t(view) != 2.9:
+            assert time.monotonic() < deadline
+            time.sleep(0.1)
+        assert post(ctl, b'{"cmd": "fault-off", "id": "live-1"}')[0] == 200
+        assert subprocess.run([sys.executable, "-m", "wire.view", "control", str(live), "resume"],
+                              cwd=ROOT, capture_output=True, timeout=30).returncode == 0
+        out, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, err
+    assert f"view: {view}" in out
+    assert "/ 4 s virtual" in err and "writing the run's files" in err
+    faults = (live / "faults.toml").read_text()
+    assert 'id = "live-1"' in faults and "start = 2.5005" in faults and "duration = 0.4" in faults
+    summary = json.loads((live / "summary.json").read_text())
+    assert summary["faults"][0]["id"] == "live-1" and summary["faults"][0]["fired"]
+    assert 2.5 < summary["faults"][0]["first_t"] < 2.91
+    again = tmp_path / "again"
+    r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=4",
+                        f"FAULTS={live / 'faults.toml'}", f"OUT={again}"], cwd=ROOT,
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for name in TRACES:
+        assert (live / name).read_bytes() == (again / name).read_bytes(), name
+    assert "view:" not in r.stdout and json.loads((again / "attach.json").read_text())["view"] is None

@@ -177,3 +177,19 @@ def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):
     for name in TRACES:
         assert (live / name).read_bytes() == (again / name).read_bytes(), name
     assert "view:" not in r.stdout and json.loads((again / "attach.json").read_text())["view"] is None
+
+
+def test_console_shows_the_listings_printf_live_and_changes_no_trace(tmp_path):
+    """CONSOLE=1: Follow_Light's printf lines on stdout, stamped with virtual time, while the run
+    goes; the events are those of the same run in one process (which echoes nothing)."""
+    from wire.inproc import run_inprocess
+    r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=light", "ROOM=light", "UNTIL=3",
+                        "CONSOLE=1", f"OUT={tmp_path / 'c'}"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "  [    2.010 s] num1 = " in r.stdout
+    run_inprocess("light", "light", seed=1, until_s=3, out_dir=tmp_path / "one")
+    events = [l for l in (tmp_path / "c" / "events.jsonl").read_text().splitlines() if '"process"' not in l]
+    assert events == (tmp_path / "one" / "events.jsonl").read_text().splitlines()
+    printed = [l for l in r.stdout.splitlines() if l.startswith("  [")]
+    assert len(printed) == sum('"console"' in l for l in events) > 0

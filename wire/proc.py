@@ -135,7 +135,7 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         host.bus_trace.listeners.append(monitor.publish)
     if cfg.console:                           # CONSOLE=1: the listing's printf, live
         from wire.tap import console_echo
-        console_echo(host, lambda text: (sys.stdout.write(text), sys.stdout.flush()))
+        console_echo(host, sys.stdout)
     if cfgd.get("view_sock"):
         from wire.tap import Tap, TappedProgress, controller_snapshot
         progress = TappedProgress(progress, Tap(cfgd["view_sock"]), controller_snapshot(host))

@@ -124,13 +124,18 @@ def controller_snapshot(host):
     return snapshot
 
 
-def console_echo(host, write) -> None:
-    """CONSOLE=1: the listing's printf (its {"kind": "console"} events) written as it happens,
-    after the sink has recorded it (the record is the same with or without the echo)."""
-    record = host.bb.report
+def console_echo(host, stream) -> None:
+    """CONSOLE=1: the listing's printf (its {"kind": "console"} events) written to `stream` as it
+    happens, after the sink has recorded it (the record is the same with or without the echo).
+    A stream that breaks (a closed pipe) ends the echo, never the run."""
+    record, alive = host.bb.report, [True]
 
     def report(event: dict) -> None:
         record(event)
-        if event.get("kind") == "console":
-            write(f"  [{event.get('t', 0.0):9.3f} s] {event.get('text', '')}")
+        if event.get("kind") == "console" and alive[0]:
+            try:
+                stream.write(f"  [{event.get('t', 0.0):9.3f} s] {event.get('text', '')}")
+                stream.flush()
+            except (OSError, ValueError):
+                alive[0] = False
     host.bb.report = report

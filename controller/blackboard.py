@@ -3,7 +3,7 @@
 Every behaviour task gets the Blackboard as its `data` and reads and writes these fields, as
 the C tasks shared globals. Host hooks (not in the listing) are kept apart at the end:
 `report(event)`, `on_packet(t_s, distances)`, `mission_result`, `active_behaviour`,
-`navigation`, `map_nodes()`. `report` and `on_packet` are plain attributes: the host replaces them.
+`navigation`, `map_nodes()`, `fuzzy_navigator` (set by the fuzzy mission, read by the live view). `report` and `on_packet` are plain attributes: the host replaces them.
 """
 from __future__ import annotations
 
@@ -78,6 +78,7 @@ class Blackboard:
         self.events: list[dict] = []
         self.at_end: list = []                       # outputs drawn when the run ends (plots)
         self._active_behaviour = None
+        self.fuzzy_navigator = None                  # the fuzzy mission's navigator (its last decision)
 
     def _collect(self, event: dict) -> None:
         self.events.append(event)

@@ -3,7 +3,8 @@
 * a calibration loop (fixed pure-Python work): the host's own speed varies up to 3x between days,
   so compare figures only beside the same calibration time;
 * whole runs with five processes, `wander` (empty) and `map` (thesis-fig81), 60 virtual s at
-  SPEED=0, tracing full (bus, serial and wires.vcd), on (the default) and off: wall s from
+  SPEED=0, tracing full (bus, serial and wires.vcd), on (the default), off, and on with VIEW=1
+  (the taps and the page's server, no browser: the view's cost): wall s from
   command to exit, real-time factor, CPU ms per virtual second and peak RSS of each process,
   bus cycles per wall second, sonar bytes;
 * the same missions in one process (wire/inproc.py), tracing off;
@@ -30,7 +31,8 @@ from wire.config import RunConfig
 RUNS = [("wander", "empty", 60), ("map", "thesis-fig81", 60)]
 TRACES = {"full": ("TRACE=1", "VCD=1"),      # bus.asc, serial.log and wires.vcd
           "on": ("TRACE=1", "VCD=0"),        # the default: bus.asc and serial.log
-          "off": ("TRACE=0", "VCD=0")}
+          "off": ("TRACE=0", "VCD=0"),
+          "view": ("TRACE=1", "VCD=0", "VIEW=1")}   # "on" with the live page served (no browser)
 ACOUSTICS_WALLS = (4, 40, 400)
 
 

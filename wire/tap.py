@@ -105,6 +105,25 @@ FLAGS = ("obstacle_avoidance", "cruise", "light_following", "edge_following",
          "search_for_wall", "navigation")
 
 
+FUZZY_STEP_DEG = 5            # the fuzzy sets as the page draws them: every 5th direction
+
+
+def fuzzy_sets(nav) -> dict | None:
+    """The navigator's last decision: Desired, Disallowed and the fused set (Figs. 64-67) over
+    the directions -180..180, the defuzzified angles and the steering sent."""
+    d = getattr(nav, "last_decision", None)
+    if d is None:
+        return None
+    from controller.fuzzy import DIRECTIONS
+    pick = slice(None, None, FUZZY_STEP_DEG)
+    return {"directions": DIRECTIONS[pick].tolist(),
+            **{k: [round(float(v), 3) for v in getattr(d, k)[pick]] for k in ("desired", "disallowed", "fused")},
+            "angles": {k: None if v is None else round(float(v), 2) for k, v in d.angles.items()},
+            "target_angle": round(float(d.target_angle), 2), "method": d.method,
+            "steer": None if nav.last_steer is None else round(float(nav.last_steer), 2),
+            "decisions": nav.decisions}
+
+
 def controller_snapshot(host):
     new_events = _NewEvents(host.events)
 
@@ -112,7 +131,8 @@ def controller_snapshot(host):
         bb = host.bb
         events, skipped = new_events()
         last = host.packets[-1][0] if host.packets else None
-        return {"src": "controller", "t": t_ns / 1e9, "distance": list(bb.distance[:9]),
+        return {"fuzzy": fuzzy_sets(bb.fuzzy_navigator) if bb.fuzzy_navigator else None,
+                "src": "controller", "t": t_ns / 1e9, "distance": list(bb.distance[:9]),
                 "packet_t": last, "behaviour": bb.active_behaviour,
                 "flags": {f: getattr(bb, f"{f}_behaviour_active") for f in FLAGS},
                 "nodes": bb.map_nodes(), "current_node": bb.current_node,

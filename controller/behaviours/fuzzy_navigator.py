@@ -561,6 +561,7 @@ def create_tasks(k, bb, params):
     from controller import motion
     from controller.sonar import Acquire_Sonar_Data
     nav = FuzzyNavigator(bb, params, motion, lambda: k.now_ns, k.OSTimeDlyHMSM)
+    bb.fuzzy_navigator = nav             # host hook: the live view shows its last decision
     host_hook = getattr(bb, "on_packet", None)
 
     def on_packet(t_s, distances):

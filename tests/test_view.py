@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 import socket
 import subprocess
 import sys
@@ -193,3 +192,59 @@ def test_console_shows_the_listings_printf_live_and_changes_no_trace(tmp_path):
     assert events == (tmp_path / "one" / "events.jsonl").read_text().splitlines()
     printed = [l for l in r.stdout.splitlines() if l.startswith("  [")]
     assert len(printed) == sum('"console"' in l for l in events) > 0
+
+
+def test_world_control_gate_pauses_steps_paces_and_files_live_faults(tmp_path):
+    """wire/control.py on its own: the gate holds while paused and lets steps through one
+    quantum at a time; SPEED restarts the schedule where the run stands; a live fault's entry in
+    faults.toml loads back (load_faults) to the very start and end the world used."""
+    import os
+    import threading
+    from wire.config import RunConfig
+    from wire.control import WorldControl
+    from wire.faults import FaultSet, load_faults
+
+    class Host:
+        faults = FaultSet([], 1, lambda ev: None)
+
+        def add_fault(self, f):
+            self.faults.add(f)
+
+    class Slot:
+        waits: list = []
+
+        def waiting(self, what):
+            self.waits.append(what)
+
+    r, w = os.pipe()
+    ctl = WorldControl(r, RunConfig(paused=True), Host(), tmp_path, Slot())
+    q = 5_000_000
+
+    def gate_in_thread(t):
+        th = threading.Thread(target=ctl.gate, args=(t,), daemon=True)
+        th.start()
+        th.join(0.6)
+        return th
+
+    held = gate_in_thread(0)
+    assert held.is_alive() and ctl.state()["paused"]          # PAUSED=1: held before quantum 0
+    os.write(w, b'{"cmd": "step", "quanta": 2}\n')
+    held.join(2)
+    assert not held.is_alive()                                # first stepped quantum
+    ctl.gate(q)                                               # the second goes through at once
+    held = gate_in_thread(2 * q)
+    assert held.is_alive()                                    # paused again after two
+    os.write(w, b'{"cmd": "fault", "wire": "motor-left", "kind": "stall"}\n'
+                b'{"cmd": "speed", "speed": 2}\n{"cmd": "resume"}\n')
+    held.join(2)
+    assert not held.is_alive() and not ctl.state()["paused"]
+    assert ctl.pacer.speed == 2.0 and ctl.pacer.anchor[0] == 2 * q
+    assert Slot.waits.count("paused") == 2
+    os.write(w, b'{"cmd": "fault-off", "id": "live-1"}\n')
+    ctl.gate(42 * q)
+    live = Host.faults.live["motor-left"][0].fault
+    (filed,) = load_faults(tmp_path / "faults.toml")
+    assert (filed.id, filed.wire, filed.kind) == ("live-1", "motor-left", "stall")
+    assert filed.start_ns == live.start_ns == 2 * q + 500_000
+    assert filed.end_ns == live.end_ns == 42 * q + 500_000
+    os.close(w)

@@ -318,7 +318,6 @@ def send_control(run_dir: Path, cmd: dict) -> str:
 
 
 def control_command(words: list[str]) -> dict:
-    from wire.config import ConfigError
     usage = "control RUN_DIR pause|resume|step [N]|speed K"
     if not words:
         raise ViewError(f"usage: python -m wire.view {usage}")

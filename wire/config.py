@@ -71,6 +71,9 @@ class RunConfig:
     program: str | None = None            # CONTROLLER=c: the program's source (.c or dir) or executable
     program_exe: str | None = None        # CONTROLLER=c: the executable run (wire.cprogram.build)
     controller_wait_s: float = 60.0       # CONTROLLER=external: wall s to wait for the program
+    view: bool = False                    # VIEW=1: the live page (wire/view.py), fed by taps
+    paused: bool = False                  # PAUSED=1: the world waits before its first quantum
+    console: bool = False                 # CONSOLE=1: the listing's printf shown live
     extra: dict = field(default_factory=dict)
 
     @property
@@ -290,6 +293,9 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
     if v.get("VCD"):
         cfg.vcd = _switch("VCD", v["VCD"])
     _controller(cfg, v)
+    for name in ("VIEW", "PAUSED", "CONSOLE"):        # watching and control: no trace changes
+        if v.get(name):
+            setattr(cfg, name.lower(), _switch(name, v[name]))
     return cfg
 
 

@@ -25,6 +25,7 @@ from pathlib import Path
 
 from wire import affinity, progress
 from wire.channel import Channel
+from wire.console import ConsoleProgress
 from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
 from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST
@@ -41,7 +42,8 @@ PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at
 CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
              "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG",
-             "AFFINITY", "PARAMS", "CONTROLLER", "PROGRAM", "CONTROLLER_WAIT"]
+             "AFFINITY", "PARAMS", "CONTROLLER", "PROGRAM", "CONTROLLER_WAIT", "VIEW", "PAUSED",
+             "CONSOLE"]
 
 
 HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
@@ -71,6 +73,10 @@ HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Run
                    "python"),
     ("PROGRAM", "CONTROLLER=c: a .c file, a directory of them, or an executable", "controller/c/thesis"),
     ("CONTROLLER_WAIT", "CONTROLLER=external: wall seconds (1..86400) to wait for the program", "60"),
+    ("VIEW", "1 serves the live page on 127.0.0.1 (URL printed, and in OUT/attach.json)", "0"),
+    ("PAUSED", "1 starts paused until resumed from the page or `python -m wire.view control OUT "
+               "resume` (serves the page too)", "0"),
+    ("CONSOLE", "1 shows the listing's printf output live", "0"),
 ]
 
 
@@ -138,15 +144,21 @@ class Launcher:
         self.cpu_s: dict[str, float] = {}
         self.watchdog = Watchdog(self.parts / "progress",
                                  limit_for(cfg.speed, cfg.quantum_ns, cfg.watchdog_s))
+        self.console = ConsoleProgress(self.parts / "progress", cfg.limit_s)
+        self.view = None                   # VIEW=1 / PAUSED=1: wire.view.LiveView
 
     def spawn(self) -> None:
         self.parts.mkdir(parents=True, exist_ok=True)
         cfg_file = self.parts / "config.json"
         progress.create(self.parts / "progress")
+        if self.cfg.view or self.cfg.paused:
+            from wire.view import LiveView
+            self.view = LiveView(self.parts, self.room, self.cfg)
         cfg_file.write_text(json.dumps({"run": self.cfg.to_dict(), "out_dir": str(self.out),
                                         "argv": self.argv,
                                         "room_path": self.cfg.room,
-                                        "progress": str(self.parts / "progress")}))
+                                        "progress": str(self.parts / "progress"),
+                                        "view_sock": self.view.sock_address if self.view else None}))
         ticks = {n: Channel.pair(n) for n in NAMES[1:]}
         bus = {n: Channel.pair(n) for n in ("locomotion-board", "light-board")}
         frames = Channel.pair("frames")            # sonar-board -> controller
@@ -167,6 +179,8 @@ class Launcher:
                            "bus-locomotion": bus["locomotion-board"][0].fileno(),
                            "bus-light": bus["light-board"][0].fileno()},
         }
+        if self.view is not None:
+            fds["world"]["control"] = self.view.control_r
         for name in NAMES:
             cmd = [sys.executable, "-m", "wire.proc", name, "--config", str(cfg_file)]
             cmd += [f"--fd={k}={v}" for k, v in fds[name].items()]
@@ -177,6 +191,8 @@ class Launcher:
             ch.close()
         for fd in (line_m, line_s, mon_m, mon_s):
             os.close(fd)
+        if self.view is not None:
+            self.view.child_started()
 
     def place(self) -> None:
         """Pin the processes to CPUs (AFFINITY), once they are built: while they import and
@@ -215,6 +231,7 @@ class Launcher:
                                                  len(self.exit_order) == len(self.procs)):
                     failure = self._died(lost[0], EXIT_PEER_LOST)
                     self.terminate_all()
+                self.console.tick()
                 stuck = self.watchdog.check({n: p.pid for n, p in self.procs.items()
                                              if p.returncode is None})
                 if stuck and failure is None:
@@ -291,6 +308,16 @@ class Launcher:
             stats[name] = json.loads(sf.read_text()) if sf.exists() else {}
             events[name] = [json.loads(l) for l in ef.read_text().splitlines()] if ef.exists() else []
         return stats, events
+
+
+def write_attach(launcher: Launcher) -> None:
+    """OUT/attach.json: the live run's attach points, for scripts (README, *Watching a run*)."""
+    out, view = launcher.out, launcher.view
+    attach = {"sonar_line": launcher.line_path, "sonar_monitor": launcher.monitor_path,
+              "bus_monitor": str(out / "bus.sock") if launcher.cfg.trace else None,
+              "view": view.url if view else None,
+              "control": view.url + "api/control" if view else None}
+    (out / "attach.json").write_text(json.dumps(attach, indent=1) + "\n")
 
 
 def command_started_at() -> float:
@@ -377,8 +404,17 @@ def main(argv=None) -> int:
     if cfg.controller == "external":
         print(f"controller program: waiting {cfg.controller_wait_s:g} s (CONTROLLER_WAIT) for a program "
               f"on {out / 'controller.sock'}   (e.g. build/c/cruise {out / 'controller.sock'})")
+    if launcher.view is not None:
+        print(f"view: {launcher.view.url}")
+    write_attach(launcher)
+    if cfg.paused:
+        print(f"paused before the first quantum: resume from the page or with "
+              f"python -m wire.view control {out} resume")
     sys.stdout.flush()
     failure = launcher.supervise()
+    if launcher.view is not None:
+        launcher.view.close()
+    launcher.console.notice("writing the run's files (events.jsonl, trajectory.png, summary.json) ...")
     wall = time.monotonic() - wall0
     stats, events = launcher.collect()
     wstats = stats.get("world", {})
@@ -391,6 +427,8 @@ def main(argv=None) -> int:
     events["launcher"] = [{"t": virtual_ns / 1e9, "kind": "process", "name": p["name"],
                            "exit_code": p["exit_code"]} for p in processes]
     outcome = decide_outcome(cfg, stats, wstats.get("stop", "lost"), failure)
+    if (out / "faults.toml").is_file():        # faults injected live: the file replays the run
+        cfg.faults = str((out / "faults.toml").resolve())
     pin_parts = [launcher.parts / f"{n}.pins" for n in PIN_HOSTS]
     if cfg.trace and cfg.vcd and all(p.exists() for p in pin_parts):
         write_vcd(out / "wires.vcd", [load_pins(p) for p in pin_parts])

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from wire.affinity import plan
+from wire.affinity import children, plan
 from wire.config import ConfigError, from_variables
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,24 +47,40 @@ def _processes_of(out: Path) -> dict[str, int]:
     return found
 
 
-@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="placement needs two CPUs")
-def test_a_run_places_its_processes_and_says_so_in_the_summary(tmp_path):
-    out = tmp_path / "run"
+def _watch(out: Path, *variables: str) -> tuple[dict, dict]:
+    """Run a cruise into `out`, sampling every process's CPUs (and the controller's children's)
+    until it ends; the last placement seen of each (they are placed once built)."""
     p = subprocess.Popen([sys.executable, "-m", "wire.sim", "MISSION=cruise", "ROOM=empty", "UNTIL=8",
-                          "SPEED=2", f"OUT={out}"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                          "SPEED=2", f"OUT={out}", *variables], cwd=ROOT, stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
-    seen = {}                      # the last placement seen of each process (placed once built)
+    seen, program = {}, {}
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and p.poll() is None:
         for name, pid in _processes_of(out).items():
             try:
                 seen[name] = os.sched_getaffinity(pid)
+                if name == "controller":
+                    for child in children(pid):
+                        program[child] = os.sched_getaffinity(child)
             except OSError:
                 pass
         time.sleep(0.1)
     assert p.wait(timeout=120) == 0, p.stderr.read()
+    return seen, program
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="placement needs two CPUs")
+def test_a_run_places_its_processes_and_says_so_in_the_summary(tmp_path):
+    out = tmp_path / "run"
+    seen, _ = _watch(out)
     assert len(seen) == 5, seen
     assert seen["world"] == seen["locomotion-board"] and len(seen["world"]) == 1
     assert not seen["world"] & seen["controller"]
     placed = json.loads((out / "summary.json").read_text())["cpu_placement"]
     assert placed["world"] == sorted(seen["world"]) and placed["controller"] == sorted(seen["controller"])
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="placement needs two CPUs")
+def test_a_c_controller_program_runs_on_the_controllers_cpus(tmp_path):
+    seen, program = _watch(tmp_path / "run", "CONTROLLER=c", "PROGRAM=controller/c/examples/cruise.c")
+    assert program and all(cpus == seen["controller"] for cpus in program.values()), (seen, program)

@@ -38,9 +38,24 @@ def allowed_cpus() -> set[int]:
 
 
 def place(pid: int, cpus: set[int]) -> bool:
-    """Pin one started process; False when the system refuses (a cgroup, a process gone)."""
+    """Pin one started process and the processes it has started (the controller's C program,
+    CONTROLLER=c, which alternates with it); False when the system refuses (a cgroup, a
+    process gone)."""
     try:
         os.sched_setaffinity(pid, cpus)
-        return True
     except OSError:
         return False
+    for child in children(pid):
+        try:
+            os.sched_setaffinity(child, cpus)
+        except OSError:
+            pass
+    return True
+
+
+def children(pid: int) -> list[int]:
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            return [int(c) for c in fh.read().split()]
+    except (OSError, ValueError):
+        return []

@@ -85,17 +85,18 @@ def test_wander_runs_end_to_end_in_five_processes(wander_run):
     line = re.search(r"^sonar line: (/dev/pts/\d+)$", r.stdout, re.M)
     monitor = re.search(r"^sonar monitor: (/dev/pts/\d+)$", r.stdout, re.M)
     assert line and monitor
-    assert not holders_of({line.group(1), monitor.group(1)})
+    assert not holders_of({line.group(1), monitor.group(1)}, out)
 
 
-def holders_of(paths: set[str]) -> list[str]:
-    """Processes of this project (`wire.` on their command line) that still hold one of `paths`."""
+def holders_of(paths: set[str], out: Path) -> list[str]:
+    """Processes of this run (its OUT on their command line) that still hold one of `paths` (a
+    pty number freed by the run may already be another run's on a busy machine)."""
     held = []
     for proc in Path("/proc").iterdir():
         if not proc.name.isdigit():
             continue
         try:
-            if b"wire." not in (proc / "cmdline").read_bytes():
+            if str(out).encode() not in (proc / "cmdline").read_bytes():
                 continue
             for fd in (proc / "fd").iterdir():
                 if os.readlink(fd) in paths:

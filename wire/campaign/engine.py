@@ -198,6 +198,7 @@ def _submit_all(client, campaign: Campaign, todo, prog: Progress) -> dict:
     except KeyboardInterrupt:
         client.cancel(list(pending))
         raise
+    prog.running = 0
     return rows
 
 

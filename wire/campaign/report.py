@@ -3,7 +3,7 @@
 * outcome rates (success / until / failure) per value of every axis that varies, and per mission;
 * per mission the distributions that matter: map, the error of each leg against the room's true
   landmarks (box per leg) and, over the first two varying axes other than SEED, the mean absolute
-  leg error and the share of correct maps (a heat map, or a line over one axis); fuzzy and
+  leg error (median over the cell's runs) and the share of correct maps (a heat map, or a line over one axis); fuzzy and
   navigate, the time to the target; every mission, collisions per run.
 """
 from __future__ import annotations
@@ -12,6 +12,7 @@ import html
 from pathlib import Path
 
 OUTCOMES = ("success", "until", "failure")
+LEG_SCALE_IN = 200.0            # the leg-error plot's range (the longest true edge is 135 in)
 COLOURS = {"success": "#2a9d4b", "until": "#8ab4f8", "failure": "#d1495b"}
 
 
@@ -64,7 +65,7 @@ def write(df, axis_names: list[str], out: Path, title: str, description: str = "
         ax.set_ylim(0, 1)
         ax.set_xlabel(axis)
         ax.set_ylabel("share of runs")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.0, 1.0))
         name = f"outcomes_{_file(axis)}.png"
         _save(fig, rep / name)
         parts += [f"<h3>{html.escape(axis)}</h3>", f"<img src='{name}'>",
@@ -93,8 +94,13 @@ def _map_section(sub, axis_names, rep: Path, plt) -> list[str]:
     parts = []
     if legs:
         fig, ax = plt.subplots(figsize=(6, 3))
-        ax.boxplot([sub[c].dropna() for c in legs], tick_labels=[c[7:-3] for c in legs])
+        data = [sub[c].dropna().astype(float) for c in legs]
+        ax.boxplot(data, tick_labels=[c[len("map_err_"):-len("_in")] for c in legs])
         ax.axhline(0, color="grey", lw=0.8)
+        off = sum(int((d.abs() > LEG_SCALE_IN).sum()) for d in data)
+        if off:                          # a wrapped distance (2**32 - n in) would flatten the rest
+            ax.set_ylim(-LEG_SCALE_IN, LEG_SCALE_IN)
+            ax.set_xlabel(f"{off} value(s) beyond +-{LEG_SCALE_IN:g} in not shown")
         ax.set_ylabel("robot - true edge (in)")
         ax.set_title("map error per leg")
         _save(fig, rep / "map_error_per_leg.png")
@@ -105,16 +111,17 @@ def _map_section(sub, axis_names, rep: Path, plt) -> list[str]:
     agg = sub.assign(map_correct=sub["map_correct"].astype("Float64")).groupby(
         [sub[a].astype(str) for a in cells]).agg(
         runs=("outcome", "size"), closed=("outcome", lambda s: float((s == "success").mean())),
-        correct=("map_correct", "mean"), mean_abs_err_pct=("map_mean_abs_err_pct", "mean"))
+        correct=("map_correct", "mean"), median_abs_err_pct=("map_mean_abs_err_pct", "median"),
+        mean_abs_err_pct=("map_mean_abs_err_pct", "mean"))
     parts += ["<h3>Per cell</h3>", agg.round(3).to_html()]
     if len(cells) == 2:
         rows, cols = [str(v) for v in _order(sub[cells[0]])], [str(v) for v in _order(sub[cells[1]])]
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))
-        for ax, (metric, label, cmap) in zip(axes, (("mean_abs_err_pct", "mean |leg error| (%)", "viridis_r"),
-                                                      ("correct", "share of correct maps", "RdYlGn"))):
+        for ax, (metric, label, cmap, top) in zip(axes, (
+                ("median_abs_err_pct", "median over runs of mean |leg error| (%)", "viridis_r", 100.0),
+                ("correct", "share of correct maps", "RdYlGn", 1.0))):
             grid = agg[metric].unstack().reindex(index=rows, columns=cols).astype(float)
-            im = ax.imshow(grid.values, cmap=cmap, aspect="auto",
-                           vmin=0, vmax=1 if metric == "correct" else None)
+            im = ax.imshow(grid.values, cmap=cmap, aspect="auto", vmin=0, vmax=top)
             ax.set_xticks(range(len(cols)), cols)
             ax.set_yticks(range(len(rows)), rows)
             ax.set_xlabel(cells[1])
@@ -123,23 +130,30 @@ def _map_section(sub, axis_names, rep: Path, plt) -> list[str]:
             for i in range(len(rows)):
                 for j in range(len(cols)):
                     v = grid.values[i, j]
-                    if v == v:
-                        ax.text(j, i, f"{v:.2f}" if metric == "correct" else f"{v:.1f}",
-                                ha="center", va="center", fontsize=8, color="white")
+                    if v == v:         # one leg can be absurd (a wrapped distance): the scale stops at top
+                        ax.text(j, i, f"{v:.2f}" if metric == "correct" else f"{v:.0f}" if v < 1e4 else f"{v:.0e}",
+                                ha="center", va="center", fontsize=8,
+                                color=_ink(im.cmap(im.norm(min(v, top)))))
             fig.colorbar(im, ax=ax)
     else:
         fig, ax = plt.subplots(figsize=(6, 3))
         order = [str(v) for v in _order(sub[cells[0]])]
-        ax.plot(order, agg["mean_abs_err_pct"].reindex(order), "o-", label="mean |leg error| (%)")
+        ax.plot(order, agg["median_abs_err_pct"].reindex(order), "o-", label="median |leg error| (%)")
         ax2 = ax.twinx()
         ax2.plot(order, agg["correct"].reindex(order).astype(float), "s--", color="#d1495b", label="correct")
         ax2.set_ylim(0, 1)
         ax.set_xlabel(cells[0])
-        ax.set_ylabel("mean |leg error| (%)")
+        ax.set_ylabel("median of mean |leg error| (%)")
         ax2.set_ylabel("share of correct maps")
     _save(fig, rep / "map_cells.png")
     parts.append("<img src='map_cells.png'>")
     return parts
+
+
+def _ink(rgba) -> str:
+    """Black on a light cell, white on a dark one."""
+    r, g, b = rgba[:3]
+    return "black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white"
 
 
 def _histogram(values, label: str, path: Path, plt, integer: bool = False) -> list[str]:

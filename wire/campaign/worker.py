@@ -156,7 +156,8 @@ def summary_columns(s: dict, sim_out: Path) -> dict:
 
 def map_columns(s: dict) -> dict:
     """Map correctness against the room's true landmarks (world/landmarks.py), map runs only:
-    node count, types in order, each leg's error (robot distance_to_next - true edge, inches)."""
+    node count, types in order, each leg's error (robot distance_to_next, signed as %ld prints
+    it, - true edge, inches)."""
     from world.landmarks import GROUND_TRUTH
     truth = GROUND_TRUTH.get(s.get("room"))
     if s.get("mission") != "map":
@@ -170,7 +171,7 @@ def map_columns(s: dict) -> dict:
     errs = []
     for i in range(MAX_LEGS):
         if i < len(edges):
-            e = (nodes[i]["distance_to_next"] - edges[i]) if i < len(nodes) else None
+            e = (_long32(nodes[i]["distance_to_next"]) - edges[i]) if i < len(nodes) else None
             out[f"map_err_leg{i + 1}_in"] = e
             if e is not None:
                 errs.append(abs(e) / edges[i])
@@ -179,6 +180,12 @@ def map_columns(s: dict) -> dict:
     out["map_correct"] = bool(out["map_types_ok"] and len(errs) == len(edges)
                               and max(errs) <= MAP_LEG_TOLERANCE)
     return out
+
+
+def _long32(d: int) -> int:
+    """A location.map distance (unsigned long) as the listing prints it (%ld): a backwards leg
+    of -9 in is stored as 4294967287."""
+    return d - (1 << 32) if d >= 1 << 31 else d
 
 
 def target_columns(s: dict, sim_out: Path) -> dict:

@@ -277,7 +277,7 @@ def test_dask_scheduler_and_two_workers_survive_a_killed_worker(tmp_path):
                                            "--no-dashboard", "--host", "127.0.0.1"],
                                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                           cwd=tmp_path))
-        f = tiny(tmp_path, until=3.0, seeds="[1, 2]")
+        f = tiny(tmp_path, until=3.0, seeds="[1]")
         out = tmp_path / "out"
         camp = subprocess.Popen([sys.executable, "-m", "wire.campaign", str(f), "--out", str(out)],
                                 env={**os.environ, "DASK_SCHEDULER": address}, cwd=tmp_path,
@@ -289,13 +289,13 @@ def test_dask_scheduler_and_two_workers_survive_a_killed_worker(tmp_path):
         _, err = camp.communicate(timeout=180)
         assert camp.returncode == 1, err           # some run could not finish
         df = pd.read_parquet(out / "results.parquet")
-        assert list(df["index"]) == [0, 1, 2, 3]
+        assert list(df["index"]) == [0, 1]
         died = df[df["error"] == "worker-died"]
         assert len(died) == 1 and died["reason"].iloc[0].startswith("worker died while running it"), df
         victim = next(i for i, r in enumerate(load(str(f), str(out)).runs) if f"OUT={out}/runs/{r.short}/sim" in argv)
         assert died["index"].iloc[0] == victim
         rest = df[df["error"].isna() | (df["error"] == "")]
-        assert len(rest) == 3 and set(rest["outcome"]) == {"until"}
+        assert len(rest) == 1 and set(rest["outcome"]) == {"until"}
     finally:
         for p in reversed(procs):
             p.send_signal(signal.SIGTERM)

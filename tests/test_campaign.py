@@ -321,3 +321,68 @@ def _descendants(roots: set[int]) -> set[int]:
         frontier = {p for p, pp in parent.items() if pp in frontier} - out
         out |= frontier
     return out
+
+
+# ------------------------------------------------------------------ the report and the progress line
+
+def test_the_report_draws_rates_per_axis_and_each_missions_distributions(tmp_path):
+    """A table of map and fuzzy rows, as the runs would give them -> the page and its PNGs."""
+    rows = []
+    for i, (ber, slip, ok) in enumerate([(0, 0, True), (0, 0.1, False), (1e-3, 0, False), (1e-3, 0.1, False)] * 2):
+        legs = {f"map_err_leg{k + 1}_in": (2 if ok else 40) * (-1) ** k for k in range(6)}
+        rows.append({"index": i, "key": f"{i:016x}", "mission": "map", "room": "thesis-fig81", "seed": 1 + i // 4,
+                     "line_ber": ber, "slip": slip, "outcome": "success" if ok or slip else "until",
+                     "reason": "", "error": "", "collisions": int(not ok), "map_nodes": 6,
+                     "map_types_ok": ok, "map_correct": ok, "map_mean_abs_err_pct": 3.0 if ok else 50.0, **legs})
+    rows += [{"index": 8 + i, "key": f"f{i:015x}", "mission": "fuzzy", "room": "obstacles", "seed": i,
+              "line_ber": 0, "slip": 0, "outcome": "success", "reason": "", "error": "", "collisions": 0,
+              "time_to_target_s": 40.0 + i} for i in range(3)]
+    df = table.frame(rows, ["line_ber", "slip"])
+    page = report.write(df, ["line_ber", "slip"], tmp_path, "t").read_text()
+    for png in ("outcomes_line_ber.png", "outcomes_slip.png", "outcomes_mission.png", "map_error_per_leg.png",
+                "map_cells.png", "time_to_target_fuzzy.png", "collisions_map.png"):
+        assert f"src='{png}'" in page, png
+        assert (tmp_path / "report" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    head, *body = _table_after(page, "<h3>Per cell</h3>")
+    assert head == ["line_ber", "slip", "runs", "closed", "correct", "median_abs_err_pct", "mean_abs_err_pct"]
+    assert [r[:5] for r in body] == [["0.0", "0.0", "2", "1.0", "1.0"], ["0.0", "0.1", "2", "1.0", "0.0"],
+                                     ["0.001", "0.0", "2", "0.0", "0.0"], ["0.001", "0.1", "2", "1.0", "0.0"]]
+
+
+def _table_after(page: str, marker: str) -> list[list[str]]:
+    """The rows (cell texts) of the first HTML table after `marker`, as a browser lays it out."""
+    from html.parser import HTMLParser
+
+    class Rows(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.rows, self.cell = [], None
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "tr":
+                self.rows.append([])
+            elif tag in ("td", "th"):
+                self.cell = ""
+
+        def handle_endtag(self, tag):
+            if tag in ("td", "th") and self.rows:
+                self.rows[-1].append(self.cell.strip())
+                self.cell = None
+
+        def handle_data(self, data):
+            if self.cell is not None:
+                self.cell += data
+
+    part = page[page.index(marker):]
+    parser = Rows()
+    parser.feed(part[:part.index("</table>") + 8])
+    return [r for r in parser.rows if any(r)]
+
+
+def test_the_progress_line_counts_and_estimates():
+    import io
+    p = engine.Progress(10, 2, io.StringIO())
+    p.done, p.failed, p.running = 3, 1, 2
+    p.t0 -= 40.0                                   # 4 runs finished in 40 s: 4 left take 40 s more
+    line = p.line()
+    assert line.startswith("campaign: 6/10 runs: 3 done, 1 failed, 2 running, 2 already done; elapsed 40 s, ETA 40 s")

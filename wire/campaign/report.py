@@ -113,7 +113,7 @@ def _map_section(sub, axis_names, rep: Path, plt) -> list[str]:
         runs=("outcome", "size"), closed=("outcome", lambda s: float((s == "success").mean())),
         correct=("map_correct", "mean"), median_abs_err_pct=("map_mean_abs_err_pct", "median"),
         mean_abs_err_pct=("map_mean_abs_err_pct", "mean"))
-    parts += ["<h3>Per cell</h3>", agg.round(3).to_html()]
+    parts += ["<h3>Per cell</h3>", agg.round(3).reset_index().to_html(index=False)]
     if len(cells) == 2:
         rows, cols = [str(v) for v in _order(sub[cells[0]])], [str(v) for v in _order(sub[cells[1]])]
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.6))

@@ -159,8 +159,11 @@ def five(client, tmp_path_factory):
     return c, engine.run(c, client=client, progress_stream=open(os.devnull, "w"))
 
 
-def test_a_local_cluster_runs_every_run_to_its_row(five):
+def test_a_local_cluster_runs_every_run_to_its_row(five, client):
     c, rows = five
+    # two workers of one thread; a run whose worker dies is not re-run on another
+    assert sorted(client.nthreads().values()) == [1, 1]
+    assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures) == 0
     assert [r["index"] for r in rows] == [0, 1, 2, 3]
     for r in rows:
         assert r["outcome"] == "until" and r["error"] == "" and r["exit_code"] == 0, r

@@ -215,7 +215,8 @@ def test_a_campaign_run_again_skips_the_runs_it_has(five, client):
 
 
 def _children(out: Path) -> list[tuple[int, list[str]]]:
-    """(pid, argv) of the campaign's run children (wire.campaign.child) under `out`."""
+    """(pid, argv) of the campaign's runs under `out`: the launcher (`python -m wire.sim`, exec'd
+    by wire.campaign.child) or, a moment before, the child itself."""
     found = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -225,7 +226,7 @@ def _children(out: Path) -> list[tuple[int, list[str]]]:
         except OSError:
             continue
         argv = [a.decode(errors="replace") for a in argv if a]
-        if "wire.campaign.child" in argv and any(a.startswith(f"OUT={out}/") for a in argv):
+        if ("wire.campaign.child" in argv or "wire.sim" in argv) and any(a.startswith(f"OUT={out}/") for a in argv):
             found.append((int(d.name), argv))
     return found
 
@@ -286,7 +287,7 @@ def test_dask_scheduler_and_two_workers_survive_a_killed_worker(tmp_path):
                                 env={**os.environ, "DASK_SCHEDULER": address}, cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         pid, argv = _wait_children(out, 1)[0]
-        worker = int(argv[argv.index("wire.campaign.child") + 2])    # the parent pid it was given
+        worker = _parent(pid)                       # the dask worker process that started the run
         assert worker in {int(x) for x in _descendants({p.pid for p in procs[1:]})}
         os.kill(worker, signal.SIGKILL)            # the worker dies mid-run (its nanny restarts it)
         _, err = camp.communicate(timeout=180)
@@ -308,6 +309,10 @@ def test_dask_scheduler_and_two_workers_survive_a_killed_worker(tmp_path):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def _parent(pid: int) -> int:
+    return int((Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[1])
 
 
 def _descendants(roots: set[int]) -> set[int]:

@@ -1,9 +1,10 @@
 """One campaign run, as the Dask task's child: `python -m wire.campaign.child RUNNER VAR=value ...`.
 
 It first asks Linux to SIGTERM it when its parent (the Dask worker) dies, so a killed worker
-leaves no run behind; then `processes` is `python -m wire.sim` (five processes, whose own
-children end with the launcher), `inprocess` is `wire.inproc.run_inprocess` into the same OUT
-(one process; summary.json the same but for the process list). Exit status as wire.sim's.
+leaves no run behind; then `processes` execs `python -m wire.sim` (the launcher in this same
+process, which keeps that request across exec; its five processes end with it), `inprocess` runs
+`wire.inproc.run_inprocess` into the same OUT (one process; summary.json the same but for the
+process list). Exit status as wire.sim's.
 """
 from __future__ import annotations
 
@@ -49,8 +50,7 @@ def main(argv: list[str]) -> int:
     die_with_parent(parent)
     if runner == "inprocess":
         return in_process(args)
-    from wire import sim
-    return sim.main(args)
+    os.execv(sys.executable, [sys.executable, "-m", "wire.sim", *args])
 
 
 if __name__ == "__main__":

@@ -394,3 +394,28 @@ def test_the_progress_line_counts_and_estimates():
     p.t0 -= 40.0                                   # 4 runs finished in 40 s: 4 left take 40 s more
     line = p.line()
     assert line.startswith("campaign: 6/10 runs: 3 done, 1 failed, 2 running, 2 already done; elapsed 40 s, ETA 40 s")
+
+
+def test_an_interrupted_campaign_started_again_runs_only_what_is_left(tmp_path):
+    f = tiny(tmp_path, runner="inprocess", seeds="[1, 2]")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "wire.campaign", str(f), "--out", str(out), "--workers", "1"]
+    first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    end = time.monotonic() + 120
+    while not list((out / "rows").glob("*.json")) and time.monotonic() < end:
+        time.sleep(0.05)
+    first.send_signal(signal.SIGTERM)              # as make does when it is stopped
+    _, err = first.communicate(timeout=120)
+    assert first.returncode == 130, err
+    kept = sorted(p.stem for p in (out / "rows").glob("*.json"))
+    assert 1 <= len(kept) < 4 and "run it again to resume" in err
+    assert len(pd.read_csv(out / "results.csv")) == len(kept)      # the table of what is done
+    end = time.monotonic() + 15                    # the run in flight ends with its worker
+    while _children(out) and time.monotonic() < end:
+        time.sleep(0.1)
+    assert not _children(out)
+    again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=180)
+    assert again.returncode == 0, again.stderr
+    assert f"{len(kept)} already done" in again.stderr
+    df = pd.read_parquet(out / "results.parquet")
+    assert list(df["index"]) == [0, 1, 2, 3] and set(df["outcome"]) == {"until"}

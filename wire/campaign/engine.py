@@ -61,9 +61,13 @@ class Progress:
                 f"{self.failed} failed, {self.running} running{skipped}; elapsed {_duration(elapsed)}, "
                 f"ETA {eta}")
 
-    def show(self, force: bool = False) -> None:
+    def show(self, force: bool = False, final: bool = False) -> None:
+        """On a terminal every PROGRESS_EVERY_S and at each finished run; in a log (not a tty)
+        every 30 s, at most every 5 s however many runs finish, and at the end."""
         now = time.monotonic()
-        if not force and now - self.last < (PROGRESS_EVERY_S if self.tty else 30.0):
+        gap = now - self.last
+        if not final and (gap < (PROGRESS_EVERY_S if self.tty else 30.0) if not force else
+                          not self.tty and gap < 5.0):
             return
         self.last = now
         if self.tty:
@@ -73,7 +77,7 @@ class Progress:
         self.stream.flush()
 
     def end(self) -> None:
-        self.show(force=True)
+        self.show(final=True)
         if self.tty:
             self.stream.write("\n")
 

@@ -3,8 +3,8 @@
 * outcome rates (success / until / failure) per value of every axis that varies, and per mission;
 * per mission the distributions that matter: map, the error of each leg against the room's true
   landmarks (box per leg) and, over the first two varying axes other than SEED, the mean absolute
-  leg error (median over the cell's runs) and the share of correct maps (a heat map, or a line over one axis); fuzzy and
-  navigate, the time to the target; every mission, collisions per run.
+  leg error (median over the cell's runs) and the share of correct maps (a heat map, or a line
+  over one axis); fuzzy and navigate, the time to the target; every mission, collisions per run.
 """
 from __future__ import annotations
 
@@ -48,12 +48,13 @@ def write(df, axis_names: list[str], out: Path, title: str, description: str = "
     import matplotlib.pyplot as plt
     rep = out / "report"
     rep.mkdir(parents=True, exist_ok=True)
+    unfinished = int((df["error"].fillna("") != "").sum()) if "error" in df else 0
+    counts = ", ".join(f"{o} {int((df['outcome'] == o).sum())}" for o in OUTCOMES)
     parts = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(description)}</p>" if description else "",
-             f"<p>{len(df)} runs; outcomes: " +
-             ", ".join(f"{o} {int((df['outcome'] == o).sum())}" for o in OUTCOMES) +
-             f"; runs that could not finish (timeout, crash, worker died): {int((df['error'].fillna('') != '').sum()) if 'error' in df else 0}"
-             " (column <code>error</code>)</p>",
-             "<p>The table: <a href='../results.csv'>results.csv</a>, <a href='../results.parquet'>results.parquet</a>.</p>"]
+             f"<p>{len(df)} runs; outcomes: {counts}; runs that could not finish (timeout, crash, "
+             f"worker died): {unfinished} (column <code>error</code>)</p>",
+             "<p>The table: <a href='../results.csv'>results.csv</a>, "
+             "<a href='../results.parquet'>results.parquet</a>.</p>"]
     parts.append("<h2>Outcome rates per axis</h2>")
     for axis in varying(df, axis_names):
         rates = outcome_rates(df, axis)

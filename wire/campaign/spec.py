@@ -4,7 +4,8 @@ A campaign is TOML: `[vars]` (every run), `[axes]` (the cartesian product of the
 `[params]` (controller policies; a list is an axis), `[faults.<name>]` (a generated fault: one key
 holds a list, the axis `<name>`; a rate of 0 leaves the fault out), `[[run]]` (explicit runs, after
 the product; with `[[run]]` tables and no `[axes]` there is no product, and a `[params]` or
-`[faults.*]` list only names values), `[limits]` (UNTIL per mission), and `name`, `description`, `runner`, `timeout`, `out`.
+`[faults.*]` list only names values), `[limits]` (UNTIL per mission), and `name`,
+`description`, `runner`, `timeout`, `out`.
 Variables are `python -m wire.sim`'s own, passed as VAR=value and checked by its own parser and
 `wire.config.from_variables`, so a variable the launcher gains (SONAR, CONTROLLER) works here the
 day it appears. Every run is checked before any starts: a mistake is `CampaignError`, one line

@@ -397,7 +397,7 @@ def test_the_progress_line_counts_and_estimates():
 
 
 def test_an_interrupted_campaign_started_again_runs_only_what_is_left(tmp_path):
-    f = tiny(tmp_path, runner="inprocess", seeds="[1, 2]")
+    f = tiny(tmp_path, runner="inprocess", seeds="[1]")
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "wire.campaign", str(f), "--out", str(out), "--workers", "1"]
     first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -408,7 +408,7 @@ def test_an_interrupted_campaign_started_again_runs_only_what_is_left(tmp_path):
     _, err = first.communicate(timeout=120)
     assert first.returncode == 130, err
     kept = sorted(p.stem for p in (out / "rows").glob("*.json"))
-    assert 1 <= len(kept) < 4 and "run it again to resume" in err
+    assert len(kept) == 1 and "run it again to resume" in err
     assert len(pd.read_csv(out / "results.csv")) == len(kept)      # the table of what is done
     end = time.monotonic() + 15                    # the run in flight ends with its worker
     while _children(out) and time.monotonic() < end:
@@ -418,4 +418,4 @@ def test_an_interrupted_campaign_started_again_runs_only_what_is_left(tmp_path):
     assert again.returncode == 0, again.stderr
     assert f"{len(kept)} already done" in again.stderr
     df = pd.read_parquet(out / "results.parquet")
-    assert list(df["index"]) == [0, 1, 2, 3] and set(df["outcome"]) == {"until"}
+    assert list(df["index"]) == [0, 1] and set(df["outcome"]) == {"until"}

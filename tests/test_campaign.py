@@ -67,6 +67,7 @@ def check(doc: dict) -> str:
     ({"timeout": 0}, ["timeout", "[1, 86400]"]),
     ({"vars": {"UNTILL": 5}}, ["vars.UNTILL", "did you mean UNTIL?"]),
     ({"vars": {"OUT": "x"}}, ["vars.OUT", "set by the campaign"]),
+    ({"axes": {"PAUSED": [1]}}, ["axes.PAUSED", "not for a campaign's runs"]),
     ({"axes": {"SEED": 3}}, ["axes.SEED", "non-empty list"]),
     ({"axes": {"SEED": {"from": 5, "to": 2}}}, ["axes.SEED", "from <= to"]),
     ({"axes": {"SEED": [1, 1]}}, ["listed twice"]),

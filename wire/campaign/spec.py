@@ -34,6 +34,7 @@ TOP_KEYS = ("name", "description", "runner", "timeout", "out", "limits", "vars",
             "faults", "run")
 RUNNERS = ("processes", "inprocess")      # five processes (python -m wire.sim) | one (run_inprocess)
 NOT_IN_CAMPAIGN = ("OUT", "OVERWRITE")    # the campaign gives every run its own directory
+INTERACTIVE = ("VIEW", "PAUSED")          # a page to watch, a run that waits to be resumed
 CAMPAIGN_DEFAULTS = {"TRACE": "0"}        # no bus.asc / serial.log per run unless asked for
 TIMEOUT_DEFAULT_S = 1800.0
 MAX_RUNS = 1_000_000
@@ -187,6 +188,8 @@ def _variables(where: str, section: str, t: dict, lists: bool) -> dict:
     for k, v in t.items():
         if k in NOT_IN_CAMPAIGN:
             raise CampaignError(f"{where}: {section}.{k}: set by the campaign (each run gets its own directory)")
+        if k in INTERACTIVE:
+            raise CampaignError(f"{where}: {section}.{k}: for watching one run, not for a campaign's runs")
         if k not in VARIABLES:
             raise CampaignError(f"{where}: {section}.{k}: unknown variable{_near(k, VARIABLES)}; "
                                 f"known: {', '.join(v for v in VARIABLES if v not in NOT_IN_CAMPAIGN)}")
@@ -328,6 +331,8 @@ def _explicit(at: str, r: dict, generated: dict, axis_names: list[str]) -> dict:
                 combo[f"param.{pk}"] = _param(at, f"params.{pk}", pk, pv)
         elif k in generated:
             combo[k] = v
+        elif k in INTERACTIVE:
+            raise CampaignError(f"{at}: {k}: for watching one run, not for a campaign's runs")
         elif k in VARIABLES and k not in NOT_IN_CAMPAIGN:
             combo[k] = _scalar(at, k, v)
         else:

@@ -402,6 +402,9 @@ def test_an_interrupted_campaign_started_again_runs_only_what_is_left(tmp_path):
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "wire.campaign", str(f), "--out", str(out), "--workers", "1"]
     first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_children(out, 1)                         # the first run is running: the directory is taken
+    busy = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert busy.returncode == 2 and "another campaign is running in this directory" in busy.stderr
     end = time.monotonic() + 120
     while not list((out / "rows").glob("*.json")) and time.monotonic() < end:
         time.sleep(0.05)

@@ -58,6 +58,9 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, on_term)
     try:
         rows = engine.run(campaign, workers, scheduler, a.retry_failed)
+    except CampaignError as exc:
+        print(f"campaign: {exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         rows = [r for r in (engine.existing_rows(campaign.out).get(x.key) for x in campaign.runs) if r]
         _finish(campaign, rows, table, report)

@@ -10,13 +10,15 @@ table is sorted by the runs' place in the file, so it does not depend on which f
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import sys
 import time
 from pathlib import Path
 
-from wire.campaign.spec import Campaign
+from wire.campaign.spec import Campaign, CampaignError
 from wire.campaign.worker import execute, failed_row
 
 PROGRESS_EVERY_S = 2.0
@@ -135,6 +137,26 @@ def run(campaign: Campaign, workers: int | None = None, scheduler: str | None = 
     """Every run of the campaign that has no row yet -> rows; all rows, in the file's order."""
     out = campaign.out
     out.mkdir(parents=True, exist_ok=True)
+    with _lock(out):
+        return _run_locked(campaign, workers, scheduler, retry_failed, progress_stream, client)
+
+
+@contextlib.contextmanager
+def _lock(out: Path):
+    """One campaign at a time in an output directory (two would run the same runs twice)."""
+    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise CampaignError(f"{out}: another campaign is running in this directory") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _run_locked(campaign, workers, scheduler, retry_failed, progress_stream, client) -> list[dict]:
+    out = campaign.out
     have = existing_rows(out)
     if retry_failed:
         have = {k: r for k, r in have.items() if not r.get("error")}

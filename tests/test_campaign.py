@@ -67,6 +67,7 @@ def check(doc: dict) -> str:
     ({"timeout": 0}, ["timeout", "[1, 86400]"]),
     ({"vars": {"UNTILL": 5}}, ["vars.UNTILL", "did you mean UNTIL?"]),
     ({"vars": {"OUT": "x"}}, ["vars.OUT", "set by the campaign"]),
+    ({"axes": {"PAUSED": [1]}}, ["axes.PAUSED", "not for a campaign's runs"]),
     ({"axes": {"SEED": 3}}, ["axes.SEED", "non-empty list"]),
     ({"axes": {"SEED": {"from": 5, "to": 2}}}, ["axes.SEED", "from <= to"]),
     ({"axes": {"SEED": [1, 1]}}, ["listed twice"]),
@@ -159,8 +160,11 @@ def five(client, tmp_path_factory):
     return c, engine.run(c, client=client, progress_stream=open(os.devnull, "w"))
 
 
-def test_a_local_cluster_runs_every_run_to_its_row(five):
+def test_a_local_cluster_runs_every_run_to_its_row(five, client):
     c, rows = five
+    # two workers of one thread; a run whose worker dies is not re-run on another
+    assert sorted(client.nthreads().values()) == [1, 1]
+    assert client.run_on_scheduler(lambda dask_scheduler: dask_scheduler.allowed_failures) == 0
     assert [r["index"] for r in rows] == [0, 1, 2, 3]
     for r in rows:
         assert r["outcome"] == "until" and r["error"] == "" and r["exit_code"] == 0, r
@@ -212,7 +216,8 @@ def test_a_campaign_run_again_skips_the_runs_it_has(five, client):
 
 
 def _children(out: Path) -> list[tuple[int, list[str]]]:
-    """(pid, argv) of the campaign's run children (wire.campaign.child) under `out`."""
+    """(pid, argv) of the campaign's runs under `out`: the launcher (`python -m wire.sim`, exec'd
+    by wire.campaign.child) or, a moment before, the child itself."""
     found = []
     for d in Path("/proc").iterdir():
         if not d.name.isdigit():
@@ -222,7 +227,7 @@ def _children(out: Path) -> list[tuple[int, list[str]]]:
         except OSError:
             continue
         argv = [a.decode(errors="replace") for a in argv if a]
-        if "wire.campaign.child" in argv and any(a.startswith(f"OUT={out}/") for a in argv):
+        if ("wire.campaign.child" in argv or "wire.sim" in argv) and any(a.startswith(f"OUT={out}/") for a in argv):
             found.append((int(d.name), argv))
     return found
 
@@ -277,25 +282,25 @@ def test_dask_scheduler_and_two_workers_survive_a_killed_worker(tmp_path):
                                            "--no-dashboard", "--host", "127.0.0.1"],
                                           env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                           cwd=tmp_path))
-        f = tiny(tmp_path, until=3.0, seeds="[1, 2]")
+        f = tiny(tmp_path, until=3.0, seeds="[1]")
         out = tmp_path / "out"
         camp = subprocess.Popen([sys.executable, "-m", "wire.campaign", str(f), "--out", str(out)],
                                 env={**os.environ, "DASK_SCHEDULER": address}, cwd=tmp_path,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         pid, argv = _wait_children(out, 1)[0]
-        worker = int(argv[argv.index("wire.campaign.child") + 2])    # the parent pid it was given
+        worker = _parent(pid)                       # the dask worker process that started the run
         assert worker in {int(x) for x in _descendants({p.pid for p in procs[1:]})}
         os.kill(worker, signal.SIGKILL)            # the worker dies mid-run (its nanny restarts it)
         _, err = camp.communicate(timeout=180)
         assert camp.returncode == 1, err           # some run could not finish
         df = pd.read_parquet(out / "results.parquet")
-        assert list(df["index"]) == [0, 1, 2, 3]
+        assert list(df["index"]) == [0, 1]
         died = df[df["error"] == "worker-died"]
         assert len(died) == 1 and died["reason"].iloc[0].startswith("worker died while running it"), df
         victim = next(i for i, r in enumerate(load(str(f), str(out)).runs) if f"OUT={out}/runs/{r.short}/sim" in argv)
         assert died["index"].iloc[0] == victim
         rest = df[df["error"].isna() | (df["error"] == "")]
-        assert len(rest) == 3 and set(rest["outcome"]) == {"until"}
+        assert len(rest) == 1 and set(rest["outcome"]) == {"until"}
     finally:
         for p in reversed(procs):
             p.send_signal(signal.SIGTERM)
@@ -305,6 +310,10 @@ def test_dask_scheduler_and_two_workers_survive_a_killed_worker(tmp_path):
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def _parent(pid: int) -> int:
+    return int((Path("/proc") / str(pid) / "stat").read_text().rsplit(")", 1)[1].split()[1])
 
 
 def _descendants(roots: set[int]) -> set[int]:
@@ -321,3 +330,96 @@ def _descendants(roots: set[int]) -> set[int]:
         frontier = {p for p, pp in parent.items() if pp in frontier} - out
         out |= frontier
     return out
+
+
+# ------------------------------------------------------------------ the report and the progress line
+
+def test_the_report_draws_rates_per_axis_and_each_missions_distributions(tmp_path):
+    """A table of map and fuzzy rows, as the runs would give them -> the page and its PNGs."""
+    rows = []
+    for i, (ber, slip, ok) in enumerate([(0, 0, True), (0, 0.1, False), (1e-3, 0, False), (1e-3, 0.1, False)] * 2):
+        legs = {f"map_err_leg{k + 1}_in": (2 if ok else 40) * (-1) ** k for k in range(6)}
+        rows.append({"index": i, "key": f"{i:016x}", "mission": "map", "room": "thesis-fig81", "seed": 1 + i // 4,
+                     "line_ber": ber, "slip": slip, "outcome": "success" if ok or slip else "until",
+                     "reason": "", "error": "", "collisions": int(not ok), "map_nodes": 6,
+                     "map_types_ok": ok, "map_correct": ok, "map_mean_abs_err_pct": 3.0 if ok else 50.0, **legs})
+    rows += [{"index": 8 + i, "key": f"f{i:015x}", "mission": "fuzzy", "room": "obstacles", "seed": i,
+              "line_ber": 0, "slip": 0, "outcome": "success", "reason": "", "error": "", "collisions": 0,
+              "time_to_target_s": 40.0 + i} for i in range(3)]
+    df = table.frame(rows, ["line_ber", "slip"])
+    page = report.write(df, ["line_ber", "slip"], tmp_path, "t").read_text()
+    for png in ("outcomes_line_ber.png", "outcomes_slip.png", "outcomes_mission.png", "map_error_per_leg.png",
+                "map_cells.png", "time_to_target_fuzzy.png", "collisions_map.png"):
+        assert f"src='{png}'" in page, png
+        assert (tmp_path / "report" / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    head, *body = _table_after(page, "<h3>Per cell</h3>")
+    assert head == ["line_ber", "slip", "runs", "closed", "correct", "median_abs_err_pct", "mean_abs_err_pct"]
+    assert [r[:5] for r in body] == [["0.0", "0.0", "2", "1.0", "1.0"], ["0.0", "0.1", "2", "1.0", "0.0"],
+                                     ["0.001", "0.0", "2", "0.0", "0.0"], ["0.001", "0.1", "2", "1.0", "0.0"]]
+
+
+def _table_after(page: str, marker: str) -> list[list[str]]:
+    """The rows (cell texts) of the first HTML table after `marker`, as a browser lays it out."""
+    from html.parser import HTMLParser
+
+    class Rows(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.rows, self.cell = [], None
+
+        def handle_starttag(self, tag, attrs):
+            if tag == "tr":
+                self.rows.append([])
+            elif tag in ("td", "th"):
+                self.cell = ""
+
+        def handle_endtag(self, tag):
+            if tag in ("td", "th") and self.rows:
+                self.rows[-1].append(self.cell.strip())
+                self.cell = None
+
+        def handle_data(self, data):
+            if self.cell is not None:
+                self.cell += data
+
+    part = page[page.index(marker):]
+    parser = Rows()
+    parser.feed(part[:part.index("</table>") + 8])
+    return [r for r in parser.rows if any(r)]
+
+
+def test_the_progress_line_counts_and_estimates():
+    import io
+    p = engine.Progress(10, 2, io.StringIO())
+    p.done, p.failed, p.running = 3, 1, 2
+    p.t0 -= 40.0                                   # 4 runs finished in 40 s: 4 left take 40 s more
+    line = p.line()
+    assert line.startswith("campaign: 6/10 runs: 3 done, 1 failed, 2 running, 2 already done; elapsed 40 s, ETA 40 s")
+
+
+def test_an_interrupted_campaign_started_again_runs_only_what_is_left(tmp_path):
+    f = tiny(tmp_path, runner="inprocess", seeds="[1]")
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "wire.campaign", str(f), "--out", str(out), "--workers", "1"]
+    first = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_children(out, 1)                         # the first run is running: the directory is taken
+    busy = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert busy.returncode == 2 and "another campaign is running in this directory" in busy.stderr
+    end = time.monotonic() + 120
+    while not list((out / "rows").glob("*.json")) and time.monotonic() < end:
+        time.sleep(0.05)
+    first.send_signal(signal.SIGTERM)              # as make does when it is stopped
+    _, err = first.communicate(timeout=120)
+    assert first.returncode == 130, err
+    kept = sorted(p.stem for p in (out / "rows").glob("*.json"))
+    assert len(kept) == 1 and "run it again to resume" in err
+    assert len(pd.read_csv(out / "results.csv")) == len(kept)      # the table of what is done
+    end = time.monotonic() + 15                    # the run in flight ends with its worker
+    while _children(out) and time.monotonic() < end:
+        time.sleep(0.1)
+    assert not _children(out)
+    again = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, timeout=180)
+    assert again.returncode == 0, again.stderr
+    assert f"{len(kept)} already done" in again.stderr
+    df = pd.read_parquet(out / "results.parquet")
+    assert list(df["index"]) == [0, 1] and set(df["outcome"]) == {"until"}

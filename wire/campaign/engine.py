@@ -10,13 +10,15 @@ table is sorted by the runs' place in the file, so it does not depend on which f
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import sys
 import time
 from pathlib import Path
 
-from wire.campaign.spec import Campaign
+from wire.campaign.spec import Campaign, CampaignError
 from wire.campaign.worker import execute, failed_row
 
 PROGRESS_EVERY_S = 2.0
@@ -61,9 +63,13 @@ class Progress:
                 f"{self.failed} failed, {self.running} running{skipped}; elapsed {_duration(elapsed)}, "
                 f"ETA {eta}")
 
-    def show(self, force: bool = False) -> None:
+    def show(self, force: bool = False, final: bool = False) -> None:
+        """On a terminal every PROGRESS_EVERY_S and at each finished run; in a log (not a tty)
+        every 30 s, at most every 5 s however many runs finish, and at the end."""
         now = time.monotonic()
-        if not force and now - self.last < (PROGRESS_EVERY_S if self.tty else 30.0):
+        gap = now - self.last
+        if not final and (gap < (PROGRESS_EVERY_S if self.tty else 30.0) if not force else
+                          not self.tty and gap < 5.0):
             return
         self.last = now
         if self.tty:
@@ -73,7 +79,7 @@ class Progress:
         self.stream.flush()
 
     def end(self) -> None:
-        self.show(force=True)
+        self.show(final=True)
         if self.tty:
             self.stream.write("\n")
 
@@ -131,6 +137,26 @@ def run(campaign: Campaign, workers: int | None = None, scheduler: str | None = 
     """Every run of the campaign that has no row yet -> rows; all rows, in the file's order."""
     out = campaign.out
     out.mkdir(parents=True, exist_ok=True)
+    with _lock(out):
+        return _run_locked(campaign, workers, scheduler, retry_failed, progress_stream, client)
+
+
+@contextlib.contextmanager
+def _lock(out: Path):
+    """One campaign at a time in an output directory (two would run the same runs twice)."""
+    fd = os.open(out / ".lock", os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise CampaignError(f"{out}: another campaign is running in this directory") from None
+        yield
+    finally:
+        os.close(fd)
+
+
+def _run_locked(campaign, workers, scheduler, retry_failed, progress_stream, client) -> list[dict]:
+    out = campaign.out
     have = existing_rows(out)
     if retry_failed:
         have = {k: r for k, r in have.items() if not r.get("error")}
@@ -198,6 +224,7 @@ def _submit_all(client, campaign: Campaign, todo, prog: Progress) -> dict:
     except KeyboardInterrupt:
         client.cancel(list(pending))
         raise
+    prog.running = 0
     return rows
 
 

@@ -290,6 +290,8 @@ def summary_from_parts(out: Path) -> dict:
             plot_run(out, room, events["controller"])
         except Exception as exc:       # a plot must never lose the summary
             print(f"summary: trajectory.png not drawn: {exc}", file=sys.stderr)
+    if (out / "faults.toml").is_file():    # faults injected live (wire/control.py) and the run's own
+        cfg.faults = str((out / "faults.toml").resolve())
     try:
         fault_rows(cfg, stats)
     except Exception as exc:           # the fault file moved or changed since the run

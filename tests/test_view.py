@@ -167,6 +167,8 @@ def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):
     assert 'id = "live-1"' in faults and "start = 2.5005" in faults and "duration = 0.4" in faults
     summary = json.loads((live / "summary.json").read_text())
     assert summary["faults"][0]["id"] == "live-1" and summary["faults"][0]["fired"]
+    assert summary["view"]["pages_refused"] == 1 and summary["view"]["commands_refused"] == 3
+    assert summary["view"]["commands"] == 15 and summary["view"]["tap_garbage"] == 0
     assert 2.5 < summary["faults"][0]["first_t"] < 2.91
     again = tmp_path / "again"
     r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=4",

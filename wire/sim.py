@@ -411,6 +411,8 @@ def main(argv=None) -> int:
         print(f"sim: trajectory.png not drawn: {exc}", file=sys.stderr)
     summary = build_summary(cfg, room.name, stats, processes, outcome, virtual_ns, wall, out, protocol)
     summary.update(given(argv))
+    if launcher.view is not None:               # the page's clients (VIEW=1 / PAUSED=1)
+        summary["view"] = launcher.view.hub.stats()
     if wstats.get("first_quantum_at"):          # command to the world's first quantum
         summary["start_up_seconds"] = round(wstats["first_quantum_at"] - command_started_at(), 3)
     if wstats.get("loop_wall_s"):               # the quanta alone: what SPEED paces

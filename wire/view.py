@@ -102,7 +102,8 @@ class Hub:
         self.trail: list[list] = []
         self.events: collections.deque = collections.deque(maxlen=EVENTS_KEPT)
         self.seq = 0                       # events received so far
-        self.garbage = 0
+        self.garbage = 0                   # datagrams that were not a tap's JSON
+        self.counts = {"pages": 0, "pages_refused": 0, "commands": 0, "commands_refused": 0}
         self.ended = False
         self.clients = 0
         self.version = 0
@@ -166,6 +167,10 @@ class Hub:
             raise RuntimeError("this run takes no control")
         os.write(self.control_fd, json.dumps(cmd).encode() + b"\n")
 
+    def stats(self) -> dict:
+        """summary.json `view`: what the page's clients did (none of it touches the run)."""
+        return {**self.counts, "tap_updates": self.version, "tap_garbage": self.garbage}
+
     def end(self) -> None:
         self.ended = True
         self.version += 1
@@ -182,6 +187,7 @@ def make_app(static: dict, hub: Hub | None = None):
 
     page = PAGE.read_text()
     state = {"clients": 0}
+    counts = hub.counts if hub is not None else {}
 
     async def index(_request: Request):
         return HTMLResponse(page)
@@ -193,10 +199,12 @@ def make_app(static: dict, hub: Hub | None = None):
         if hub is None:
             return JSONResponse({"error": "a replay has no stream"}, status_code=404)
         if state["clients"] >= MAX_CLIENTS:
+            counts["pages_refused"] += 1
             return JSONResponse({"error": f"busy: {MAX_CLIENTS} pages already watch"}, status_code=503)
 
         async def updates():
             state["clients"] += 1
+            counts["pages"] += 1
             cursor = (-1, 0, 0)
             try:
                 while True:
@@ -219,6 +227,7 @@ def make_app(static: dict, hub: Hub | None = None):
         if hub is None:
             return JSONResponse({"error": "a replay takes no control"}, status_code=404)
         body = b""
+        counts["commands_refused"] += 1            # until it has been sent
         async for chunk in request.stream():
             body += chunk
             if len(body) > MAX_BODY:
@@ -229,6 +238,8 @@ def make_app(static: dict, hub: Hub | None = None):
             return JSONResponse({"error": str(exc)}, status_code=400)
         except (RuntimeError, BlockingIOError, OSError) as exc:
             return JSONResponse({"error": f"not sent: {exc}"}, status_code=503)
+        counts["commands_refused"] -= 1
+        counts["commands"] += 1
         return JSONResponse({"ok": True})
 
     async def favicon(_request: Request):

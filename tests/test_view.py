@@ -250,3 +250,26 @@ def test_world_control_gate_pauses_steps_paces_and_files_live_faults(tmp_path):
     assert filed.start_ns == live.start_ns == 2 * q + 500_000
     assert filed.end_ns == live.end_ns == 42 * q + 500_000
     os.close(w)
+
+
+def test_any_json_command_is_accepted_or_refused_with_one_line():
+    """Whatever JSON a page or script posts, check_command returns a command or raises
+    ConfigError (HTTP 400 with its line), never anything else."""
+    from hypothesis import given, settings, strategies as st
+    scalars = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=12)
+    values = st.recursive(scalars, lambda v: st.lists(v, max_size=3) | st.dictionaries(st.text(max_size=8), v, max_size=3),
+                          max_leaves=8)
+    keys = st.sampled_from(["cmd", "quanta", "speed", "wire", "kind", "rate", "id", "range_m", "start", "x"])
+    cmds = st.sampled_from(["pause", "resume", "step", "speed", "fault", "fault-off", "nope"])
+    commands = st.builds(lambda c, extra: {"cmd": c, **extra}, cmds, st.dictionaries(keys, values, max_size=4))
+
+    @settings(max_examples=300, derandomize=True, deadline=None)
+    @given(st.one_of(values, commands))
+    def check(cmd):
+        try:
+            out = check_command(cmd)
+        except ConfigError as exc:
+            assert "\n" not in str(exc) and str(exc)
+        else:
+            assert isinstance(out, dict) and out["cmd"] in ("pause", "resume", "step", "speed", "fault", "fault-off")
+    check()

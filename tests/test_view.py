@@ -273,3 +273,23 @@ def test_any_json_command_is_accepted_or_refused_with_one_line():
         else:
             assert isinstance(out, dict) and out["cmd"] in ("pause", "resume", "step", "speed", "fault", "fault-off")
     check()
+
+
+def test_watchdog_does_not_count_a_paused_world_as_stuck(tmp_path):
+    from wire import progress
+    from wire.watchdog import Watchdog
+    path = tmp_path / "progress"
+    progress.create(path)
+    world = progress.Progress(path, "world")
+    now = [0.0]
+    dog = Watchdog(path, 5.0, clock=lambda: now[0])
+    world.at(5_000_000, "")
+    assert dog.check({}) is None
+    world.waiting("paused")
+    for now[0] in (10.0, 100.0, 1000.0):
+        assert dog.check({}) is None                 # held by run control, for as long as it likes
+    world.waiting("boards' DONE")
+    now[0] = 1001.0
+    assert dog.check({}) is None
+    now[0] = 1007.0
+    assert dog.check({}).startswith("watchdog: no process advanced for 5 s")

@@ -117,7 +117,8 @@ def test_replay_serves_the_run_directory_files(tmp_path):
 def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):
     """PAUSED=1 VIEW=1: the run waits; garbage, vanished and surplus clients change nothing;
     10 single steps and a step of 490 quanta take the world exactly to 2.5 s (driving); a motor stall
-    injected there and switched off 0.4 s later is in faults.toml, and a run without the page,
+    injected there and switched off 0.4 s later is in faults.toml (from the first quantum boundary
+    no process had reached, the controller being ahead), and a run without the page,
     given that file, makes byte-identical traces."""
     live = tmp_path / "live"
     p = sim("MISSION=wander", "ROOM=empty", "UNTIL=4", "VIEW=1", "PAUSED=1", f"OUT={live}")
@@ -163,13 +164,15 @@ def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):
     assert p.returncode == 0, err
     assert f"view: {view}" in out
     assert "/ 4 s virtual" in err and "writing the run's files" in err
-    faults = (live / "faults.toml").read_text()
-    assert 'id = "live-1"' in faults and "start = 2.5005" in faults and "duration = 0.4" in faults
+    from wire.faults import load_faults
+    (filed,) = load_faults(live / "faults.toml")      # after every process's quantum, + 0.5 ms
+    assert filed.id == "live-1" and filed.start_ns >= 2_500_500_000 and filed.end_ns >= 2_900_500_000
+    assert (filed.start_ns - 500_000) % 5_000_000 == 0 == (filed.end_ns - 500_000) % 5_000_000
     summary = json.loads((live / "summary.json").read_text())
     assert summary["faults"][0]["id"] == "live-1" and summary["faults"][0]["fired"]
     assert summary["view"]["pages_refused"] == 1 and summary["view"]["commands_refused"] == 3
     assert summary["view"]["commands"] == 15 and summary["view"]["tap_garbage"] == 0
-    assert 2.5 < summary["faults"][0]["first_t"] < 2.91
+    assert filed.start_ns / 1e9 <= summary["faults"][0]["first_t"] < filed.end_ns / 1e9
     again = tmp_path / "again"
     r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=4",
                         f"FAULTS={live / 'faults.toml'}", f"OUT={again}"], cwd=ROOT,

@@ -9,14 +9,18 @@ world, and the controller stops where its inputs run out). Commands:
   {"cmd": "pause"} {"cmd": "resume"} {"cmd": "step", "quanta": n} {"cmd": "speed", "speed": k}
   {"cmd": "fault", "wire": w, "kind": k, ...keys of a fault table}   {"cmd": "fault-off", "id": i}
 
-A live fault is put on a wire the world owns (LIVE_WIRES) and starts at t + 0.5 ms, where t is
-the quantum boundary the gate stands at. No process has passed that time: the world has computed
+A live fault is put on a wire the world owns (LIVE_WIRES) and starts at T + 0.5 ms, where T is a
+quantum boundary no process has reached: the later of the boundary t the gate stands at and, for
+every other process, the boundary after the quantum its progress slot says it is in (the
+controller runs ahead of the world; a board may be inside a quantum). The world has computed
 nothing at or after t (its last ping was answered at t itself), and only the world reads these
-wires. The world looks at its faults on whole milliseconds (each encoder millisecond, the motor
-drive at t, pings at quantum ends), so half a millisecond lies strictly between two looks, and a
-fault file holding `start = t + 0.0005` gives the same looks the same answers: the run replays
-exactly with FAULTS=<run>/faults.toml, the file the gate rewrites at each live fault (the run's
-own FAULTS file first, then each live fault with its start and, once switched off, its duration).
+wires, so the fault acts the same whether it was there from the start or not. The world looks
+at its faults on whole milliseconds (each encoder millisecond, the motor drive at the quantum's
+start, pings at quantum ends), so half a millisecond lies strictly between two looks, and a fault
+file holding `start = T + 0.0005` gives the same looks the same answers: the run replays exactly
+with FAULTS=<run>/faults.toml, the file the gate rewrites at each live fault (the run's own
+FAULTS file first, then each live fault with its start and, once switched off, its duration,
+chosen the same way and at least a quantum).
 """
 from __future__ import annotations
 
@@ -28,6 +32,7 @@ import time
 from pathlib import Path
 
 from wire.config import ConfigError, SPEED_MAX, SPEED_MIN
+from wire import progress as progress_slots
 from wire.faults import KINDS, _check
 from wire.sched import MS, S
 
@@ -97,8 +102,9 @@ class ControlledPacer:
 
 
 class WorldControl:
-    def __init__(self, fd: int, cfg, host, out: Path, progress):
+    def __init__(self, fd: int, cfg, host, out: Path, progress, slots: Path | None = None):
         self.fd, self.host, self.out, self.progress = fd, host, out, progress
+        self.slots, self.q = slots, cfg.quantum_ns         # the processes' progress slots
         os.set_blocking(fd, False)
         self.buf = b""
         self.paused, self.steps = cfg.paused, 0
@@ -175,7 +181,7 @@ class WorldControl:
         n = len(self.live) + 1
         while f"live-{n}" in self.taken:
             n += 1
-        start = (self.t + LIVE_OFFSET_NS) / S
+        start = (self.unreached() + LIVE_OFFSET_NS) / S
         fault = _check("live fault", {"id": f"live-{n}", **table, "start": start})
         fault.given = set(table) - {"wire", "kind"}          # the keys its file entry names
         self.taken.add(fault.id)
@@ -186,15 +192,31 @@ class WorldControl:
     def _switch_off(self, fid: str) -> None:
         for f in self.live:
             if f.id == fid and f.duration is None:
-                f.duration = round((self.t + LIVE_OFFSET_NS) / S - f.start, 9)
+                end = max(self.unreached() + LIVE_OFFSET_NS, f.start_ns + self.q)
+                f.duration = round(end / S - f.start, 9)
                 f.end_ns = int(round((f.start + f.duration) * S))     # as the file will load it
                 self._write()
+
+    def unreached(self) -> int:
+        """The first quantum boundary no process has reached (see the module's doc)."""
+        t = self.t
+        if self.slots is None:
+            return t
+        try:
+            slots = progress_slots.read(self.slots)
+        except (OSError, ValueError):
+            return t
+        for name, slot in slots.items():
+            if name != "world":
+                at = int(round(slot["t"] * S))
+                t = max(t, (at // self.q + 1) * self.q)      # the end of the quantum it is in
+        return t
 
     def _write(self) -> None:
         """<run>/faults.toml: the run's FAULTS file, then every live fault (FAULTS= replays it)."""
         lines = [self.base.rstrip("\n"), ""] if self.base else []
-        lines.append("# Injected live from the view (wire/control.py): each starts 0.5 ms after "
-                     "the quantum boundary the world stood at.")
+        lines.append("# Injected live (wire/control.py): each starts and ends 0.5 ms after the first "
+                     "quantum boundary no process had reached.")
         for f in self.live:
             lines += ["[[fault]]", f"id = {json.dumps(f.id)}", f"wire = {json.dumps(f.wire)}",
                       f"kind = {json.dumps(f.kind)}"]

@@ -92,7 +92,8 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         control = None
         if "control" in fds:                  # VIEW or PAUSED: pause, step, SPEED, live faults
             from wire.control import WorldControl
-            control = WorldControl(fds["control"], cfg, host, out, progress)
+            control = WorldControl(fds["control"], cfg, host, out, progress,
+                                   Path(cfgd["progress"]) if cfgd.get("progress") else None)
         if cfgd.get("view_sock"):
             from wire.tap import Tap, TappedProgress, world_snapshot
             progress = TappedProgress(progress, Tap(cfgd["view_sock"]), world_snapshot(host, control))

@@ -117,7 +117,8 @@ def test_replay_serves_the_run_directory_files(tmp_path):
 def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):
     """PAUSED=1 VIEW=1: the run waits; garbage, vanished and surplus clients change nothing;
     10 single steps and a step of 490 quanta take the world exactly to 2.5 s (driving); a motor stall
-    injected there and switched off 0.4 s later is in faults.toml, and a run without the page,
+    injected there and switched off 0.4 s later is in faults.toml (from the first quantum boundary
+    no process had reached, the controller being ahead), and a run without the page,
     given that file, makes byte-identical traces."""
     live = tmp_path / "live"
     p = sim("MISSION=wander", "ROOM=empty", "UNTIL=4", "VIEW=1", "PAUSED=1", f"OUT={live}")
@@ -163,11 +164,15 @@ def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):
     assert p.returncode == 0, err
     assert f"view: {view}" in out
     assert "/ 4 s virtual" in err and "writing the run's files" in err
-    faults = (live / "faults.toml").read_text()
-    assert 'id = "live-1"' in faults and "start = 2.5005" in faults and "duration = 0.4" in faults
+    from wire.faults import load_faults
+    (filed,) = load_faults(live / "faults.toml")      # after every process's quantum, + 0.5 ms
+    assert filed.id == "live-1" and filed.start_ns >= 2_500_500_000 and filed.end_ns >= 2_900_500_000
+    assert (filed.start_ns - 500_000) % 5_000_000 == 0 == (filed.end_ns - 500_000) % 5_000_000
     summary = json.loads((live / "summary.json").read_text())
     assert summary["faults"][0]["id"] == "live-1" and summary["faults"][0]["fired"]
-    assert 2.5 < summary["faults"][0]["first_t"] < 2.91
+    assert summary["view"]["pages_refused"] == 1 and summary["view"]["commands_refused"] == 3
+    assert summary["view"]["commands"] == 15 and summary["view"]["tap_garbage"] == 0
+    assert filed.start_ns / 1e9 <= summary["faults"][0]["first_t"] < filed.end_ns / 1e9
     again = tmp_path / "again"
     r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=4",
                         f"FAULTS={live / 'faults.toml'}", f"OUT={again}"], cwd=ROOT,
@@ -248,3 +253,46 @@ def test_world_control_gate_pauses_steps_paces_and_files_live_faults(tmp_path):
     assert filed.start_ns == live.start_ns == 2 * q + 500_000
     assert filed.end_ns == live.end_ns == 42 * q + 500_000
     os.close(w)
+
+
+def test_any_json_command_is_accepted_or_refused_with_one_line():
+    """Whatever JSON a page or script posts, check_command returns a command or raises
+    ConfigError (HTTP 400 with its line), never anything else."""
+    from hypothesis import given, settings, strategies as st
+    scalars = st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=12)
+    values = st.recursive(scalars, lambda v: st.lists(v, max_size=3) | st.dictionaries(st.text(max_size=8), v, max_size=3),
+                          max_leaves=8)
+    keys = st.sampled_from(["cmd", "quanta", "speed", "wire", "kind", "rate", "id", "range_m", "start", "x"])
+    cmds = st.sampled_from(["pause", "resume", "step", "speed", "fault", "fault-off", "nope"])
+    commands = st.builds(lambda c, extra: {"cmd": c, **extra}, cmds, st.dictionaries(keys, values, max_size=4))
+
+    @settings(max_examples=300, derandomize=True, deadline=None)
+    @given(st.one_of(values, commands))
+    def check(cmd):
+        try:
+            out = check_command(cmd)
+        except ConfigError as exc:
+            assert "\n" not in str(exc) and str(exc)
+        else:
+            assert isinstance(out, dict) and out["cmd"] in ("pause", "resume", "step", "speed", "fault", "fault-off")
+    check()
+
+
+def test_watchdog_does_not_count_a_paused_world_as_stuck(tmp_path):
+    from wire import progress
+    from wire.watchdog import Watchdog
+    path = tmp_path / "progress"
+    progress.create(path)
+    world = progress.Progress(path, "world")
+    now = [0.0]
+    dog = Watchdog(path, 5.0, clock=lambda: now[0])
+    world.at(5_000_000, "")
+    assert dog.check({}) is None
+    world.waiting("paused")
+    for now[0] in (10.0, 100.0, 1000.0):
+        assert dog.check({}) is None                 # held by run control, for as long as it likes
+    world.waiting("boards' DONE")
+    now[0] = 1001.0
+    assert dog.check({}) is None
+    now[0] = 1007.0
+    assert dog.check({}).startswith("watchdog: no process advanced for 5 s")

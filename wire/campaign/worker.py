@@ -2,7 +2,7 @@
 its run directory into one table row (`execute`). Every way a run can end is a row: a normal end
 (the summary's outcome and reason), bad input (exit 2, the launcher's line), a crash (a signal or
 a traceback, no summary), a timeout (SIGTERM, so the launcher still writes the summary; SIGKILL
-after TERM_GRACE_S). The row's columns are in `COLUMNS` (README "Campaigns", results table).
+after TERM_GRACE_S). The table orders the columns (wire/campaign/table.py; README "Campaigns").
 """
 from __future__ import annotations
 

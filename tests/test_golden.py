@@ -75,3 +75,30 @@ def test_five_processes_give_the_golden_bytes(case, tmp_path):
                         f"OUT={out}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert digests(out, drop_process_events=True) == GOLDEN[case]
+
+
+STUCK_ROOM = str(Path(__file__).with_name("step_room.toml"))
+
+
+def test_a_stuck_run_ends_the_same_in_one_and_five_processes(tmp_path):
+    """The world ends a map run when the robot is pressed against a wall (world/stuck.py). The
+    controller has run ahead of the world by then (its sonar board stalls on the touching
+    transducer, so it waits for nothing until a bus read): what it made after the world's last
+    quantum is dropped, and the five processes leave the in-process run's bytes."""
+    one = run_inprocess("map", STUCK_ROOM, seed=1, until_s=120, out_dir=tmp_path / "one")
+    assert one["outcome"] == "failure" and one["reason"].startswith("stuck: pressed against wall[0]")
+    stuck = [e for e in one["events"] if e["kind"] == "stuck"]
+    assert len(stuck) == 1 and stuck[0]["what"] == "pushing"
+    assert stuck[0]["behaviour"] == "convex_corner_or_door" and stuck[0]["source"] == "world"
+    assert one["virtual_seconds"] < 60                       # not run on to UNTIL=120
+    five = tmp_path / "five"
+    r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=map", f"ROOM={STUCK_ROOM}",
+                        "SEED=1", "UNTIL=120", f"OUT={five}"], cwd=ROOT, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 1, r.stderr
+    import json
+    summary = json.loads((five / "summary.json").read_text())
+    assert (summary["outcome"], summary["reason"]) == (one["outcome"], one["reason"])
+    assert all(p["exit_code"] == 0 for p in summary["processes"])
+    assert summary["virtual_seconds"] == one["virtual_seconds"]
+    assert digests(five, drop_process_events=True) == digests(tmp_path / "one")

@@ -103,6 +103,7 @@ class RemoteBoard:
         self.ch = ch
         self.posted = posted             # False: each write waits for the board's acknowledgement
         self.buf = bytearray()
+        self.answered_ns: int | None = None   # the last read the board answered (its quantum ran)
 
     def cycle_write(self, address: int, value: int, t: int) -> None:
         self.buf += m.CYCLE.pack(m.CYCLE_WRITE, value, address, t)
@@ -124,7 +125,9 @@ class RemoteBoard:
     def cycle_read(self, address: int, t: int) -> int:
         self.buf += m.CYCLE.pack(m.CYCLE_READ, 0, address, t)
         self._send()
-        return self.ch.recv()[0]
+        byte = self.ch.recv()[0]
+        self.answered_ns = t
+        return byte
 
     def end_quantum(self, t1: int, status: dict | None = None) -> None:
         if not self.posted:

@@ -48,6 +48,8 @@ class InProcessRun:
         self.t = t1
         if status and "result" in status:
             self.stop = "mission"
+        elif self.world.stuck_stop:
+            self.stop = self.world.stuck_stop
 
     def run(self) -> str:
         limit = self.cfg.limit_ns

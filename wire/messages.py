@@ -3,7 +3,8 @@
 Lockstep channel (world <-> each board process), one packet each:
   TICK  b"T" <q t0_ns> <q t1_ns> payload     world -> board: run quantum [t0, t1)
   DONE  b"D" payload                          board -> world: quantum finished
-  STOP  b"X" reason(utf-8)                    world -> every process: end of run
+  STOP  b"X" <q t_ns> reason(utf-8)           world -> every process: end of run after the quantum
+                                              ending at t_ns (the controller drops what it made later)
   PING  b"P" indices(bytes)                   sonar-board -> world: a firing group's INIT rose
   ECHO  b"E" json([[delay_ns, ...] x3])       world -> sonar-board: what each receiver hears
   L     b"L" <q t_ns>                         light-board -> world: LDR volts at the end of the
@@ -41,6 +42,14 @@ _T = struct.Struct("<q")
 
 def tick(t0: int, t1: int, payload: bytes = b"") -> bytes:
     return TICK + _TICK.pack(t0, t1) + payload
+
+
+def stop(t_ns: int, reason: str) -> bytes:
+    return STOP + _T.pack(t_ns) + reason.encode()
+
+
+def parse_stop(msg: bytes) -> tuple[int, str]:
+    return _T.unpack_from(msg, 1)[0], msg[1 + _T.size:].decode()
 
 
 def parse_tick(msg: bytes) -> tuple[int, int, bytes]:

@@ -118,7 +118,7 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
     targets = {"locomotion-board": RemoteBoard(ch("bus-locomotion", "locomotion")),
                "light-board": RemoteBoard(ch("bus-light", "light"), posted=False)}
     host = ControllerHost(cfg, room(), out if cfg.trace else None, targets,
-                          line_in=lambda n: read_exactly(line_fd, n))
+                          line_in=lambda n: read_exactly(line_fd, n), hold=True)
     monitor = None
     if cfg.trace:
         from wire.canbus import MonitorServer

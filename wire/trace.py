@@ -35,18 +35,26 @@ class BusTrace:
         if self.writer is not None or self.listeners:
             self.pending.extend([(t, address, value, False) for address, value, t in cycles])
 
-    def flush(self) -> None:
-        if not self.pending:
+    def take(self) -> list:
+        """The cycles logged since the last take (a quantum's, held until the controller commits)."""
+        out, self.pending = self.pending, []
+        return out
+
+    def write(self, cycles: list) -> None:
+        """Cycles to the live monitors and the trace file."""
+        if not cycles:
             return
         for listener in self.listeners:
-            listener(self.pending)
+            listener(cycles)
         if hasattr(self.writer, "log_cycles"):          # VirtualTimeASCWriter: no Message per cycle
-            self.writer.log_cycles(self.pending)
+            self.writer.log_cycles(cycles)
         elif self.writer is not None:
             from wire.buslog import cycle_message
-            for c in self.pending:
+            for c in cycles:
                 self.writer.on_message_received(cycle_message(*c))
-        self.pending = []
+
+    def flush(self) -> None:
+        self.write(self.take())
 
     def close(self) -> None:
         if self.writer is not None:

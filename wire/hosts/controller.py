@@ -6,12 +6,22 @@ quantum before, which the sonar board sends it directly and only in quanta where
 event due (the board's next event time, carried on each FRAMES message, says which); a bus read
 waits for the board's byte, and a light-board write for the world's LDR volts. Its status rides on
 its end-of-quantum record to the locomotion board and from there to the world.
+
+Because it runs ahead, the controller may have run quanta past the one after which the world
+ends the run (a `stuck` robot, world/stuck.py). So it holds each quantum's records (`Held`):
+its bus cycles and serial.log input wait, and its events, sonar.csv rows, counts, map and mission
+result are marked at each quantum's start, until the world is known to run that quantum (the
+sonar board's FRAMES for it, or a locomotion-board answer inside it: the world ticks a board only
+for a quantum it keeps). The world's STOP names its last quantum; what the controller made after
+it is dropped (`truncate`), so the five-process traces equal the in-process run's, which never
+runs past it (wire/inproc.py commits each quantum at once).
 """
 from __future__ import annotations
 
 import os
 import select
 import tty
+from collections import deque
 from pathlib import Path
 
 from emulators import platform as platform_mod
@@ -31,7 +41,8 @@ class ControllerHost:
 
     name = "controller"
 
-    def __init__(self, cfg, room, out_dir: Path | None, targets: dict, line_in=None):
+    def __init__(self, cfg, room, out_dir: Path | None, targets: dict, line_in=None,
+                 hold: bool = False):
         from controller.blackboard import Blackboard
         from controller.kernel import Kernel
         from controller import program
@@ -69,6 +80,13 @@ class ControllerHost:
         self.kernel.start(lambda k: program.main(k, self.bb, cfg.mission, params))
         self._behaviour = None
         self._result_sent = False
+        self.hold = hold                   # True: records wait for commit() (five processes)
+        self.held: deque = deque()         # (t1, marks at the quantum's start, serial calls, cycles)
+        self._serial_calls: list = []
+        self._marks = self._running = None
+        self._map_events = 0
+        self._map = []
+        self._map_override = None
 
     # the port space the program sees through inportb/outportb
     def inportb(self, port: int, t: int) -> int:
@@ -100,12 +118,13 @@ class ControllerHost:
 
     def _rx_char(self, t: int, byte: int, errors) -> None:
         if self.serial_log is not None:
-            self.serial_log.received(t, byte, errors)
+            self._serial_calls.append((self.serial_log.received, (t, byte, errors)))
 
     def _packet(self, t_s: float, distances) -> None:
         self.packets.append((round(t_s, 6), *list(distances)[:9]))
 
     def begin(self, t0: int, frames: list[tuple[int, int, int]]) -> None:
+        self._marks = self._running = self._mark()
         self.sched.run_until(t0)
         if frames and self.line_in is not None:
             data = self.line_in(len(frames))
@@ -114,13 +133,13 @@ class ControllerHost:
                                      read=len(data))
             frames = [(t, bit, b) for (t, bit, _), b in zip(frames, data)]
         if self.serial_log is not None:
-            self.serial_log.settle(t0)
+            self._serial_calls.append((self.serial_log.settle, (t0,)))
         if self._uart_faults:
             self._breaks(t0)
         for t, bit, byte in frames:
             self.line_bytes += 1
             if self.serial_log is not None:
-                self.serial_log.sent(t, byte, bit)
+                self._serial_calls.append((self.serial_log.sent, (t, byte, bit)))
             bit = self._drift(t, bit) if self._uart_faults else bit
             if self.pins.enabled:
                 self.pins.frame("SIN", t, bit, byte)
@@ -152,8 +171,57 @@ class ControllerHost:
         self.sched.run_until(t1)
         status = self.status()
         self.bus.end_quantum(t1, status)
-        self.bus_trace.flush()
+        self.held.append((t1, self._marks, self._serial_calls, self.bus_trace.take()))
+        self._serial_calls = []
+        self._running = None
+        if not self.hold:
+            self.commit(t1)
         return status
+
+    # -- holding records until the world is known to keep their quantum
+    def _mark(self) -> tuple:
+        """What truncate() restores: the state of every record and count at a quantum's start."""
+        bb, ev, bus = self.bb, self.events, self.bus
+        nodes = ev.counts.get("node", 0) + ev.counts.get("map-written", 0)
+        if nodes != self._map_events:                 # the map changes only at a node
+            self._map_events, self._map = nodes, bb.map_nodes()
+        return (len(ev.events), dict(ev.counts), len(self.packets), bus.reads, bus.writes,
+                dict(bus.writes_by_address), self.line_bytes, bb.mission_result,
+                dict(bb.navigation), self._map, self._result_sent)
+
+    def commit(self, t_ns: int) -> None:
+        """Write out the held records of every quantum ending at or before t_ns."""
+        while self.held and self.held[0][0] <= t_ns:
+            _, _, calls, cycles = self.held.popleft()
+            for fn, args in calls:
+                fn(*args)
+            self.bus_trace.write(cycles)
+
+    def truncate(self, t_stop: int) -> None:
+        """The world ended the run after the quantum ending at t_stop: drop every later record."""
+        later = [q[1] for q in self.held if q[0] > t_stop]
+        if self._running is not None:          # a quantum cut short (blocked on a board that ended)
+            later.append(self._running)
+            self._running = None
+            self.bus_trace.take()
+            self._serial_calls = []
+        if later:
+            (n_ev, counts, n_pk, reads, writes, by_addr, line_bytes, result, nav, nodes,
+             sent) = later[0]
+            for ev in self.events.events[n_ev:]:
+                if ev.get("kind") == "map-written" and self.out_dir is not None:
+                    for name in ev.get("paths", []):
+                        (self.out_dir / name).unlink(missing_ok=True)
+            del self.events.events[n_ev:]
+            self.events.counts = counts
+            del self.packets[n_pk:]
+            bus, bb = self.bus, self.bb
+            bus.reads, bus.writes, bus.writes_by_address = reads, writes, by_addr
+            self.line_bytes, bb.mission_result, bb.navigation = line_bytes, result, nav
+            self._result_sent = sent
+            self._map_override = nodes
+            self.held = deque(q for q in self.held if q[0] <= t_stop)
+        self.commit(t_stop)
 
     def status(self) -> dict:
         st = {}
@@ -170,12 +238,14 @@ class ControllerHost:
         return {"reads": self.bus.reads, "writes": self.bus.writes, "writes_by_address": by_addr,
                 "line_bytes": self.line_bytes,
                 "packets_accepted": len(self.packets), "packets_rejected": rejected,
-                "map": self.bb.map_nodes(), "navigation": self.bb.navigation,
+                "map": self._map_override if self._map_override is not None else self.bb.map_nodes(),
+                "navigation": self.bb.navigation,
                 "mission_result": list(self.bb.mission_result) if self.bb.mission_result else None,
                 "uart_protocol_events": self.events.counts.get("protocol", 0),
                 "faults": self.faults.counts()}
 
     def write_files(self, out: Path) -> None:
+        self.commit(2**63 - 1)            # whatever truncate() kept (a run ended otherwise: all)
         self.bus_trace.close()
         if self.serial_log is not None:
             self.serial_log.close()
@@ -201,14 +271,33 @@ class ControllerHost:
 def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg,
                    progress=NoProgress()) -> None:
     """Quanta 0, 1, ... until the limit or the mission's result (the world stops at the same
-    quantum: it sees the result on the same quantum's status), then wait for the world's STOP."""
+    quantum: it sees the result on the same quantum's status), then wait for the world's STOP.
+    The world may end the run earlier (a stuck robot): a board then ends while the controller
+    waits for it, and the world's STOP says after which quantum; what the controller made
+    later is dropped (ControllerHost.truncate)."""
+    try:
+        _quanta(host, frames, cfg, progress)
+    except ChannelClosed:
+        t_stop, _ = _world_stop(world, progress)       # the world's own end, or lost: raises
+        host.truncate(t_stop)
+        return
+    t_stop, _ = _world_stop(world, progress)
+    host.truncate(t_stop)
+
+
+def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> None:
     q, limit = cfg.quantum_ns, cfg.limit_ns
+    # a posted board is ticked by the world: its answer inside a quantum means the world runs it
+    loco = next((b for b in host.bus.targets if getattr(b, "posted", False)), None)
     t, sonar_next, line = 0, 0, []
     while t < limit:
         t1 = t + q
         progress.at(t, "")
         host.begin(t, line)
         status = host.run(t1)
+        answered = getattr(loco, "answered_ns", None)
+        if answered is not None:                 # the board served this quantum: the world runs it
+            host.commit((answered // q + 1) * q)
         if status and "result" in status:
             break
         line = []
@@ -217,10 +306,17 @@ def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg,
             t_frames, sonar_next, line = m.parse_sonar_frames(frames.recv())
             if t_frames != t1:
                 raise ChannelClosed(f"sonar frames for {t_frames} ns in the quantum ending {t1} ns")
+            host.commit(t_frames)
         t = t1
+
+
+def _world_stop(world: Channel, progress) -> tuple[int, str]:
+    """The world's STOP: (its last quantum's end, its reason)."""
     progress.waiting("world STOP")
-    while world.recv()[:1] != m.STOP:
-        pass
+    while True:
+        msg = world.recv()
+        if msg[:1] == m.STOP:
+            return m.parse_stop(msg)
 
 
 def open_line_client(path: str) -> int:

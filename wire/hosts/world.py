@@ -21,6 +21,7 @@ from wire.progress import NoProgress
 from wire.sched import MS, S
 
 TRAJECTORY_PERIOD_NS = 100 * MS
+STUCK_ENDS = ("map", "navigate")   # missions a stuck robot ends (the others report it only)
 ENCODER_STEP_NS = MS           # the encoders reach the HCTLs at this resolution
 
 
@@ -52,6 +53,9 @@ class WorldHost:
         self.sonar_next: int | None = 0     # the sonar board's next event; it is ticked only then
         self._counts = [self.world.encoder_counts()]
         self._sample(0)
+        from world.stuck import StuckWatch
+        self.stuck = StuckWatch(self.world)
+        self.stuck_stop: str | None = None      # a stuck robot ends these missions as a failure
 
     def encoders(self) -> bytes:
         """The encoder counts of the quantum just stepped: at t0, then after each physics ms."""
@@ -78,6 +82,17 @@ class WorldHost:
             self.events(ev)
         if t1 % TRAJECTORY_PERIOD_NS == 0:
             self._sample(t1)
+        self._watch(t1)
+
+    def _watch(self, t1: int) -> None:
+        """A stuck robot is an event; in the missions that end themselves on a map or a node it
+        ends the run after this quantum (README, *Never stuck silently*)."""
+        ev = self.stuck.check(t1 / S, self.behaviour)
+        if ev is not None:
+            self.events(ev)
+            if self.cfg.mission in STUCK_ENDS and self.stuck_stop is None:
+                from world.stuck import reason
+                self.stuck_stop = reason(ev)
 
     def _step_slipping(self, t0: int, t1: int) -> None:
         """`step` with `slip` faults on the encoders: each millisecond's counts checked."""
@@ -253,6 +268,8 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
                 else:
                     pending.discard(name)
                     host.sonar_done(msg[1:])
+        if stop == "limit" and host.stuck_stop:
+            stop = host.stuck_stop                # the mission's own result of this quantum wins
         t = host.virtual_ns = t1
         progress.at(t, "")
         if show and t % S == 0:
@@ -267,7 +284,7 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
     host.loop_wall_s = time.monotonic() - pacer.wall0     # first quantum to last (SPEED's check)
     for ch in chans.values():
         try:
-            ch.send(m.STOP + stop.encode())
+            ch.send(m.stop(t, stop))
         except ChannelClosed:
             pass
 

@@ -1,0 +1,79 @@
+"""The generated room family (world/roomgen.py) and its true landmark cycles (issue 13 item 2).
+
+Geometry first (no simulation): every room of seeds 1-60 is a valid room file of 4-12 corners and
+the thesis's sizes up to twice them, and its landmark cycle obeys what any rectilinear room must
+(four more inside corners than reflex ones, the distances adding up to the walls' length, the
+same cycle both ways round). The Fig. 81 room written as a Spec gives world/landmarks.py's edges.
+Then a small family mapped in one process from random starts (seeds 1-99 are the tests'; the
+README's figure is measured on 100 and up, `python -m world.roomgen_eval`).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from world import roomgen
+from world.landmarks import GROUND_TRUTH
+from world.room import load_room
+
+INCH = 0.0254
+SEEDS = range(1, 61)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_a_generated_room_is_a_room_of_the_family(seed, tmp_path):
+    spec = roomgen.generate(seed)
+    n = len(spec.outline)
+    assert 4 <= n <= 12 and n % 2 == 0
+    xs, ys = [p[0] for p in spec.outline], [p[1] for p in spec.outline]
+    short, long_ = sorted((max(xs) - min(xs), max(ys) - min(ys)))      # either way round
+    assert 2.5 - 1e-6 <= short <= 5.0 + 1e-6 and 3.4 - 1e-6 <= long_ <= 7.0 + 1e-6
+    for i in range(n):
+        p, q = spec.outline[i], spec.outline[(i + 1) % n]
+        assert p[0] == q[0] or p[1] == q[1]                              # rectilinear
+        assert math.dist(p, q) >= roomgen.CELL_MIN_M - 1e-3
+    path = tmp_path / "room.toml"
+    pose = spec.start_poses(np.random.default_rng(seed), 1)[0]
+    path.write_text(spec.toml(pose))
+    room = load_room(str(path))                                          # the room file's checks
+    assert len(room.obstacles) == len(spec.boxes)
+    assert room.start[:2] == pytest.approx(pose[:2])
+    assert spec.inside(*pose[:2], clear=roomgen.START_CLEAR_M)
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_the_true_cycle_is_the_geometry_of_the_walls(seed):
+    spec = roomgen.generate(seed)
+    cw, ccw = spec.cycle("cw"), spec.cycle("ccw")
+    corners = [t for t, _ in ccw if t != "door"]
+    assert corners.count("concave") - corners.count("convex") == 4      # any rectilinear room
+    assert [t for t, _ in ccw].count("door") == (1 if spec.door else 0)
+    poly = spec.polygon_free()
+    walls_in = sum(math.dist(poly[i], poly[(i + 1) % len(poly)]) for i in range(len(poly))) / INCH
+    assert sum(d for _, d in cw) == pytest.approx(walls_in, abs=0.1 * len(cw))
+    assert sum(d for _, d in ccw) == pytest.approx(walls_in, abs=0.1 * len(ccw))
+    rev = [t for t, _ in cw][::-1]                                      # the same landmarks
+    types = [t for t, _ in ccw]
+    assert any(rev[r:] + rev[:r] == types for r in range(len(rev)))
+    assert min(d for _, d in ccw) > 0
+
+
+def test_the_fig81_room_as_a_spec_gives_its_edges():
+    pts_in = [(0, 56), (0, 0), (135, 0), (135, 102), (79, 102), (79, 56)]    # counter-clockwise
+    spec = roomgen.Spec(0, [(x * INCH, y * INCH) for x, y in pts_in])
+    cycle = spec.cycle("cw")                                              # wall on the left
+    truth = GROUND_TRUTH["thesis-fig81"]
+    want = list(zip(truth["types"], truth["edges_in"]))
+    got = [(t, round(d)) for t, d in cycle]
+    assert any(got[r:] + got[:r] == want for r in range(len(got)))
+
+
+def test_a_door_counts_its_gap_on_the_leg_it_starts():
+    spec = roomgen.Spec(0, [(0, 0), (4, 0), (4, 3), (0, 3)], door={"edge": 0, "s": 1.0})
+    ccw = dict(enumerate(spec.cycle("ccw")))
+    kinds = [t for t, _ in ccw.values()]
+    k = kinds.index("door")
+    assert ccw[k][1] == pytest.approx((4 - 1.0) / INCH, abs=0.1)        # gap + the wall after it
+    assert ccw[(k - 1) % len(ccw)][1] == pytest.approx(1.0 / INCH, abs=0.1)

@@ -77,3 +77,19 @@ def test_a_door_counts_its_gap_on_the_leg_it_starts():
     k = kinds.index("door")
     assert ccw[k][1] == pytest.approx((4 - 1.0) / INCH, abs=0.1)        # gap + the wall after it
     assert ccw[(k - 1) % len(ccw)][1] == pytest.approx(1.0 / INCH, abs=0.1)
+
+
+# ---------------------------------------------------------------- the family, mapped in one process
+FAMILY = [
+    (39, (2.0, 0.46, 180.0), "left"),     # 3.86 x 4.67 m, four corners: the bottom wall on the left
+    (39, (2.0, 0.46, 0.0), "right"),      # the same wall on the right: mapped the other way round
+]
+
+
+@pytest.mark.parametrize("room_seed,start,side", FAMILY)
+def test_a_generated_room_is_mapped_with_its_true_cycle(room_seed, start, side):
+    from world.roomgen_eval import one_run
+    r = one_run((room_seed, 0, start, {}))
+    assert r["side"] == side
+    assert r["ok"], r["cause"]                       # types exact, every leg within 25 %
+    assert len(r["map"]) == len(r["truth"])

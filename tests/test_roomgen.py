@@ -93,3 +93,25 @@ def test_a_generated_room_is_mapped_with_its_true_cycle(room_seed, start, side):
     assert r["side"] == side
     assert r["ok"], r["cause"]                       # types exact, every leg within 25 %
     assert len(r["map"]) == len(r["truth"])
+
+
+def test_the_measure_compares_maps_as_the_listing_would():
+    from world.roomgen_eval import classify, matches
+    truth = [("concave", 100.0), ("convex", 40.0), ("concave", 60.0), ("concave", 80.0)]
+    node = lambda t, d: {"type": t, "distance_to_next": d}
+    assert matches(truth, [node("concave", 59), node("concave", 99), node("concave", 81),
+                           node("convex", 49)])[0]                 # a rotation, legs within 25 %
+    ok, what = matches(truth, [node("concave", 59), node("concave", 99), node("concave", 81),
+                               node("convex", 51)])
+    assert not ok and "leg 3 51 in for 40" in what                # 51 > 1.25 x 40
+    assert matches(truth, [node("concave", 100)] * 4) == (False, "types differ")
+    spec = roomgen.Spec(0, [(0, 0), (4, 0), (4, 3), (0, 3)])
+    run = {"outcome": "failure", "reason": "stuck: ...", "virtual_seconds": 80.0, "map": [],
+           "events": [{"kind": "edge-lock", "side": "right"},
+                      {"kind": "node", "type": "concave", "distance_to_previous": 10},
+                      {"kind": "node", "type": "convex", "distance_to_previous": 50},
+                      {"kind": "stuck", "what": "pushing", "behaviour": "convex_corner_or_door"}]}
+    r = classify(spec, run)
+    assert not r["ok"] and r["side"] == "right"
+    assert r["cause"] == ("stuck (pushing) in convex_corner_or_door; "
+                          "landmark 1: convex where the room has concave")

@@ -73,7 +73,8 @@ def one_run(args: tuple) -> dict:
     elif not localised:
         cause = f"not localised in {s['virtual_seconds']:g} s"
     elif s["outcome"] == "success":
-        cause = f"localised, stopped {off:.2f} m from node 5 ({s['reason']})"
+        cause = (f"localised on the wrong node (at node {localised[0].get('node')}): it counted its "
+                 f"way to a landmark it took for node 5 and {s['reason']}, {off:.2f} m from node 5")
     else:
         cause = f"localised, did not stop: {s['reason']}"
     return {**rec, "ok": False, "cause": cause}

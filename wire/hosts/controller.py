@@ -8,7 +8,7 @@ waits for the board's byte, and a light-board write for the world's LDR volts. I
 its end-of-quantum record to the locomotion board and from there to the world.
 
 Because it runs ahead, the controller may have run quanta past the one after which the world
-ends the run (a `stuck` robot, world/stuck.py). So it holds each quantum's records (`Held`):
+ends the run (a `stuck` robot, world/stuck.py). So it holds each quantum's records (`held`):
 its bus cycles and serial.log input wait, and its events, sonar.csv rows, counts, map and mission
 result are marked at each quantum's start, until the world is known to run that quantum (the
 sonar board's FRAMES for it, or a locomotion-board answer inside it: the world ticks a board only
@@ -182,8 +182,9 @@ class ControllerHost:
     def _mark(self) -> tuple:
         """What truncate() restores: the state of every record and count at a quantum's start."""
         bb, ev, bus = self.bb, self.events, self.bus
-        nodes = ev.counts.get("node", 0) + ev.counts.get("map-written", 0)
-        if nodes != self._map_events:                 # the map changes only at a node
+        c = ev.counts               # the map changes only at these events (mirrored at a lock)
+        nodes = sum(c.get(k, 0) for k in ("node", "map-written", "map-loaded", "edge-lock"))
+        if nodes != self._map_events:
             self._map_events, self._map = nodes, bb.map_nodes()
         return (len(ev.events), dict(ev.counts), len(self.packets), bus.reads, bus.writes,
                 dict(bus.writes_by_address), self.line_bytes, bb.mission_result,

@@ -169,7 +169,7 @@ def test_summary_records_the_inputs_and_a_command_that_repeats_the_run(tmp_path)
     assert {k: i[k] for k in ("MISSION", "ROOM", "SEED", "UNTIL", "START", "TARGET", "DEFUZZ")} == \
         {"MISSION": "fuzzy", "ROOM": "obstacles", "SEED": "4", "UNTIL": "3.0",
          "START": "0.5,0.5,10.0", "TARGET": "3.0,2.5", "DEFUZZ": "MOM"}
-    assert set(i) == set(VARIABLES) - {"OUT", "OVERWRITE", "WATCHDOG"}
+    assert set(i) == set(VARIABLES) - {"OUT", "OVERWRITE", "WATCHDOG", "AFFINITY", "VIEW", "PAUSED", "CONSOLE"}
     again = tmp_path / "again"
     argv = s["repeat"].split()[3:] + [f"OUT={again}"]
     r = subprocess.run([sys.executable, "-m", "wire.sim", *argv], cwd=ROOT, capture_output=True,

@@ -153,7 +153,7 @@ def test_a_second_reader_on_the_sonar_line_is_reported_and_the_run_goes_on(tmp_p
         if p.poll() is None:
             p.kill()
     assert stolen
-    assert p.returncode == 0
+    assert p.returncode == 0, (summary(out)["outcome"], summary(out)["reason"])
     s = summary(out)
     assert s["virtual_seconds"] == 30.0
     lost = [e for e in events(out) if e.get("what") == "line-bytes-lost"]

@@ -113,8 +113,8 @@ def normal_pose(pose: list | None) -> list | None:
 
 def run_inputs(cfg: RunConfig) -> dict:
     """The variables that made the run, as `python -m wire.sim` takes them (null: the default;
-    OUT, OVERWRITE, WATCHDOG and AFFINITY do not change what a run does). MAP and FAULTS are
-    absolute."""
+    OUT, OVERWRITE, WATCHDOG, AFFINITY, VIEW, PAUSED and CONSOLE do not change what a run does;
+    faults injected live are in the FAULTS file the run wrote). MAP and FAULTS are absolute."""
     def floats(v):
         return None if v is None else ",".join(repr(float(x)) for x in v)
     return {"MISSION": cfg.mission, "ROOM": cfg.room, "SEED": str(cfg.seed),

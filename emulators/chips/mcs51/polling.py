@@ -1,0 +1,207 @@
+"""Skipping polling loops, with exact cycle accounting.
+
+Firmware spends most of its time in loops that poll a pin, a flag or a running timer. A loop
+iteration is a function of the state at the loop head and of what it reads; when nothing it reads
+can change for a while, the iterations can be worked out instead of executed. The rule, applied
+at a backward jump that has come back to the same head with the same iteration length L at least
+three times:
+
+1. Probe: run the next iteration on a copy of the state, with side effects refused (a port or
+   SBUF or MOVX write, a fault: the loop is not skipped). It must come back to the head after
+   exactly L cycles. Note what it read: the timers' count registers, TCON, SCON.
+2. Window: the loop may be worked out only up to the first cycle E at which something it can see
+   may change: the run's limit (the board's next external event: an echo, a pin), the next
+   interrupt check, the serial port's next TI, and the next overflow of a timer whose count it
+   reads (or whose TF is still 0 when it reads TCON). K = (E - 1 - c0) // L whole iterations end
+   before E, their reads all before E.
+3. A pure poll (the iteration leaves the state as it found it and reads no timer count: `while
+   (!TI)`, the echo-wait loop with no echo yet) does the same K times: the core moves to
+   c0 + K*L with the state unchanged. With no bound at all it can never end: IDLE.
+4. A timer loop (`while (t < N) t = TH0 << 8 | TL0;`) changes its state each iteration, but if the
+   state after an iteration depends only on when it ran (checked: the same iteration from the
+   previous head state and from the one before give equal states), iteration j can be probed
+   alone from any earlier head state at its own start time. The first iteration that does not
+   come back to the head is found by bisection over [2, K-1] and the core moves to its start with
+   the state the iteration before it left. The bisection takes the loop's exit condition to be
+   monotone in time within the window (once the loop would leave, it would leave at any later
+   iteration): true of comparisons of an up-counting timer with a bound, the only timer loops in
+   the App. 3 firmware; `skip_polling=False` steps every instruction instead.
+
+Everything that runs is the core's own handlers, so the worked-out state is the state stepping
+would have reached (tests/test_at89c55_polling.py compares pin and UART timelines both ways).
+A head that failed the checks (a computation loop) is not probed again.
+"""
+from __future__ import annotations
+
+from emulators.chips.mcs51.sfr import ACC, PARITY, PSW
+
+NEVER = 1 << 62
+TIMER_READS = 3                          # bits of cpu._reads: 1 timer 0, 2 timer 1, 4 TCON, 8 SCON
+TCON_READ = 4
+MIN_SKIP = 3                             # iterations below which probing costs more than stepping
+
+
+class LoopSkipper:
+    def __init__(self, cpu):
+        self.cpu = cpu
+        self.reset()
+
+    def reset(self) -> None:
+        self.head = -1
+        self.head_cycle = 0
+        self.length = -1
+        self.repeats = 0
+        self.bad: set[int] = set()
+        self._impure = False
+        self.counts = {"skips": 0, "skipped_cycles": 0, "probes": 0}
+
+    # ---- detection ---------------------------------------------------------------------------
+    def backward(self, pc: int, target: int, cycle: int, limit: int):
+        """Called by the run loop after a jump from `pc` back to `target` (the core is at the
+        head, at `cycle`). Returns None (go on), "skipped" (pc/cycles/state moved) or "idle"."""
+        if target != self.head:
+            self.head, self.head_cycle, self.length, self.repeats = target, cycle, -1, 0
+            return None
+        length = cycle - self.head_cycle
+        self.head_cycle = cycle
+        if length != self.length:
+            self.length, self.repeats = length, 0
+            return None
+        self.repeats += 1
+        if self.repeats < 2 or target in self.bad:
+            return None
+        cpu = self.cpu
+        cpu._probing = True
+        try:
+            verdict = self._try(target, cycle, length, limit)
+        finally:
+            cpu._probing = False
+            cpu._attn = False
+        if verdict is not None:
+            self.head = -1
+        return verdict
+
+    # ---- the skip ----------------------------------------------------------------------------
+    def _try(self, head: int, c0: int, L: int, limit: int):
+        self.cpu.sync()                              # lazy flags (TI, TF) made current first
+        s0 = self._snap(head)
+        self.cpu._reads = 0
+        s1 = self._iterate(s0, c0, head, L)
+        reads = self.cpu._reads
+        if s1 is None:                               # leaving now, or writes outside
+            return self._back(s0, bad=self._impure)
+        self._restore(s0)
+        end = self._window(c0, limit, reads)
+        k = None if end >= NEVER else (end - 1 - c0) // L
+        if self._same(s0, s1) and not reads & TIMER_READS:
+            if k is None:
+                return "idle"
+            if k < MIN_SKIP:
+                return None
+            return self._moved(s0, c0, k, L)
+        if not reads & TIMER_READS or k is None:     # a computation loop, not a poll
+            return self._back(s0, bad=True)
+        if k < MIN_SKIP:
+            return None
+        s2 = self._iterate(s1, c0 + L, head, L)
+        if s2 is None:
+            return self._back(s0, bad=self._impure)
+        s2b = self._iterate(s0, c0 + L, head, L)
+        if s2b is None or not self._same(s2, s2b):   # the state carries over: not a poll
+            return self._back(s0, bad=True)
+        return self._bisect(s0, c0, head, L, k)
+
+    def _bisect(self, s0, c0: int, head: int, L: int, k: int):
+        def returns(j):
+            """(head state before iteration j, after it) if iteration j comes back, else None."""
+            before = self._iterate(s0, c0 + (j - 1) * L, head, L)
+            if before is None:
+                return None
+            after = self._iterate(before, c0 + j * L, head, L)
+            return None if after is None else (before, after)
+
+        last = returns(k - 1)
+        if last is not None:                         # the whole window polls on
+            return self._moved(last[1], c0, k, L)
+        lo, hi = 1, k - 1                            # iteration lo comes back, hi does not
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if returns(mid) is not None:
+                lo = mid
+            else:
+                hi = mid
+        before = self._iterate(s0, c0 + (hi - 1) * L, head, L)
+        if before is None:                           # not monotone after all: step it
+            return self._back(s0, bad=True)
+        return self._moved(before, c0, hi, L)
+
+    def _window(self, c0: int, limit: int, reads: int) -> int:
+        cpu = self.cpu
+        timers = cpu.timers
+        end = min(limit, cpu._irq_at, cpu.uart.ti_at)
+        tcon = cpu.sfr[0x88]
+        for x, tf in ((0, 0x20), (1, 0x80)):
+            if reads & (1 << x) or (reads & TCON_READ and not tcon & tf):
+                t = timers.next_overflow(x)
+                if t is not None:
+                    end = min(end, t)
+        return end
+
+    # ---- running one iteration on a copy -----------------------------------------------------
+    def _iterate(self, state, start: int, head: int, L: int):
+        """The head state after one iteration from `state` at cycle `start`, or None if it does
+        not come back to `head` after exactly L cycles (or would write outside)."""
+        from emulators.chips.mcs51.core import CYCLES, Fault
+        cpu = self.cpu
+        self._restore(state)
+        self.counts["probes"] += 1
+        self._impure = False
+        ops, H = cpu._ops, cpu._h
+        pc, cyc, end = head, start, start + L
+        cpu.cycles = start
+        try:
+            while cyc < end:
+                op = ops[pc]
+                cyc += CYCLES[op]
+                cpu.cycles = cyc
+                pc = H[op](pc)
+        except Fault:
+            self._impure = True
+            return None
+        if cyc != end or pc != head:
+            return None
+        return self._snap(head)
+
+    def _snap(self, pc: int):
+        cpu = self.cpu
+        sfr = cpu.sfr
+        sfr[PSW] = (sfr[PSW] & 0xFE) | PARITY[sfr[ACC]]   # P is computed lazily: make it current
+        return (pc, cpu.ram[:], sfr[:], cpu.timers.state(), cpu.uart.state(), cpu._irq_at)
+
+    def _restore(self, st) -> None:
+        cpu = self.cpu
+        cpu.pc = st[0]
+        cpu.ram[:] = st[1]
+        cpu.sfr[:] = st[2]
+        cpu.timers.restore(st[3])
+        cpu.uart.restore(st[4])
+        cpu._irq_at = st[5]
+        cpu.rb = st[2][PSW] & 0x18
+
+    @staticmethod
+    def _same(a, b) -> bool:
+        return a[1] == b[1] and a[2] == b[2]
+
+    def _back(self, s0, bad: bool):
+        self._restore(s0)
+        self.cpu.cycles = self.head_cycle
+        if bad:
+            self.bad.add(s0[0])
+        return None
+
+    def _moved(self, state, c0: int, k: int, L: int) -> str:
+        self._restore(state)
+        self.cpu.cycles = c0 + k * L
+        self.counts["skips"] += 1
+        self.counts["skipped_cycles"] += k * L
+        return "skipped"

@@ -14,7 +14,7 @@ shell_quote = '$(subst ','\'',$(1))'
 SIM_ARGS = $(strip $(foreach v,$(filter-out $(CMDLINE_VARS),$(SIM_VARS)),$(if $(value $(v)),$(call shell_quote,$(v)=$(value $(v))))) \
            $(foreach v,$(filter-out $(MAKE_VARS),$(CMDLINE_VARS)),$(call shell_quote,$(v)=$(value $(v)))))
 
-.PHONY: sim test conformance bench clean
+.PHONY: sim test conformance bench clean firmware
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -34,6 +34,16 @@ test: $(STAMP)
 # SONAR_PORT=<serial device or pty>, BUS=<bus endpoint socket>: aim the kit at an outside device
 conformance: $(STAMP)
 	$(PY) -m pytest tests/conformance $(if $(SONAR_PORT),--sonar-port=$(SONAR_PORT)) $(if $(BUS),--bus=$(BUS))
+
+# The sonar board's firmware (App. 3) for the AT89C55, compiled with SDCC into the committed image.
+# SDCC's own output names (.asm/.rel/.lst/.map/...) go to a scratch directory; only the .ihx is kept.
+FIRMWARE := emulators/firmware/sonar
+SDCC_FLAGS := -mmcs51 --model-small --code-size 20480
+firmware: $(FIRMWARE).ihx
+$(FIRMWARE).ihx: $(FIRMWARE).c
+	@command -v sdcc >/dev/null || { echo "make firmware: sdcc not found (apt-get install -y sdcc)"; exit 2; }
+	@tmp=$$(mktemp -d) && cp $< $$tmp/sonar.c && (cd $$tmp && sdcc $(SDCC_FLAGS) sonar.c) && cp $$tmp/sonar.ihx $@ && rm -rf $$tmp
+	@echo "make firmware: $@ (SDCC $$(sdcc --version | sed -n 's/.* \([0-9]*\.[0-9]*\.[0-9]*\) .*/\1/p'))"
 
 bench: $(STAMP)
 	$(PY) -m wire.bench

@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 # make sim forwards the known variables (from the command line or the environment) and every other
 # command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
 # ones instead of make dropping it. Values are passed unexpanded and single-quoted (OUT with spaces).
-SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG
+SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG SONAR SONAR_IMAGE
 MAKE_VARS := PYTHON SONAR_PORT BUS MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
 CMDLINE_VARS = $(foreach v,$(.VARIABLES),$(if $(filter command line,$(origin $(v))),$(v)))
 shell_quote = '$(subst ','\'',$(1))'

@@ -63,6 +63,8 @@ class RunConfig:
     vcd: bool = False                     # wires.vcd (VCD=1; with tracing on)
     bus_format: str = "asc"
     watchdog_s: float = 30.0              # the launcher ends a run no process advances in (wall s)
+    sonar: str = "model"                  # SONAR: the behavioural board, or "firmware" (the 8051 core)
+    sonar_image: str | None = None        # SONAR_IMAGE: an Intel HEX image for SONAR=firmware
     extra: dict = field(default_factory=dict)
 
     @property
@@ -230,7 +232,31 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         cfg.trace = _switch("TRACE", v["TRACE"])
     if v.get("VCD"):
         cfg.vcd = _switch("VCD", v["VCD"])
+    _sonar(cfg, v.get("SONAR"), v.get("SONAR_IMAGE"))
     return cfg
+
+
+SONAR_BOARDS = ("model", "firmware")
+
+
+def _sonar(cfg: RunConfig, board: str | None, image: str | None) -> None:
+    """SONAR: model (the behavioural board) or firmware (the AT89C55 core running an image);
+    SONAR_IMAGE: an Intel HEX image read and checked whole now (it implies SONAR=firmware)."""
+    if board is not None:
+        if board not in SONAR_BOARDS:
+            raise ConfigError(f"SONAR={_q(board)}: must be model or firmware")
+        cfg.sonar = board
+    if image is None:
+        return
+    if board == "model":
+        raise ConfigError(f"SONAR_IMAGE={_q(image)}: needs SONAR=firmware (the model runs no image)")
+    from emulators.chips.mcs51 import HexError, load_hex
+    try:
+        load_hex(image)
+    except HexError as exc:
+        raise ConfigError(f"SONAR_IMAGE={_q(image)}: {exc}") from None
+    cfg.sonar = "firmware"
+    cfg.sonar_image = str(Path(image).resolve())
 
 
 def _map(text: str) -> str:

@@ -317,7 +317,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 ONLY = {"--bus": ("locomotion", "light"), "--once": ("locomotion", "light"), "--ldr": ("light",),
-        "--speed": ("sonar",), "--until": ("sonar",), "--room": ("sonar",)}
+        "--speed": ("sonar",), "--until": ("sonar",), "--room": ("sonar",), "--sonar": ("sonar",),
+        "--image": ("sonar",)}
 
 
 def parse(argv) -> argparse.Namespace:
@@ -327,6 +328,8 @@ def parse(argv) -> argparse.Namespace:
     ap.add_argument("--seed", default="1")
     ap.add_argument("--speed", help="sonar: x real time, 0 = unpaced (default 1)")
     ap.add_argument("--until", help="sonar: stop after this many virtual seconds")
+    ap.add_argument("--sonar", help="sonar: model (behavioural, default) or firmware (the 8051 core)")
+    ap.add_argument("--image", help="sonar: an Intel HEX image for the 8051 core (implies --sonar firmware)")
     ap.add_argument("--bus", help="locomotion, light: the socket path to listen on")
     ap.add_argument("--once", action="store_true", help="locomotion, light: exit after one client")
     ap.add_argument("--ldr", help="light: LDR divider volts, left,right (default 2.5,2.5)")
@@ -350,6 +353,10 @@ def configure(args) -> RunConfig:
     if args.faults:
         from wire.config import from_variables
         cfg.faults = from_variables({"FAULTS": args.faults}).faults
+    if args.sonar or args.image:
+        from wire.config import from_variables
+        board = from_variables({"SONAR": args.sonar, "SONAR_IMAGE": args.image})
+        cfg.sonar, cfg.sonar_image = board.sonar, board.sonar_image
     if args.board != "sonar":
         if not args.bus:
             raise ConfigError(f"{args.board}: --bus PATH is required")

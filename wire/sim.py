@@ -40,7 +40,8 @@ NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"
 PEER_GRACE_S = 3.0      # wall time for the process a 'peer lost' exit points at to show itself
 CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
-             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG"]
+             "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG",
+             "SONAR", "SONAR_IMAGE"]
 
 
 HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
@@ -63,6 +64,9 @@ HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Run
     ("TRACE", "0 turns off bus.<BUSLOG>, serial.log and wires.vcd", "1"),
     ("VCD", "1 writes wires.vcd, the pin-level waveforms", "0"),
     ("BUSLOG", "bus trace format: asc, blf, log or csv (csv loses direction and channel)", "asc"),
+    ("SONAR", "the sonar board: model (behavioural) or firmware (App. 3 on the 8051 core)", "model"),
+    ("SONAR_IMAGE", "an Intel HEX firmware image for the 8051 core (implies SONAR=firmware)",
+     "emulators/firmware/sonar.ihx"),
 ]
 
 

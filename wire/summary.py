@@ -119,7 +119,8 @@ def run_inputs(cfg: RunConfig) -> dict:
             "SPEED": repr(float(cfg.speed)), "START": floats(cfg.start), "DEST": str(cfg.dest),
             "MAP": cfg.map_path, "TARGET": floats(cfg.target), "FAULTS": cfg.faults,
             "SENSOR7": str(cfg.sensor7), "DEFUZZ": cfg.defuzz, "TRACE": "1" if cfg.trace else "0",
-            "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format}
+            "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format, "SONAR": cfg.sonar,
+            "SONAR_IMAGE": cfg.sonar_image}
 
 
 def given(argv: list[str]) -> dict:

@@ -5,6 +5,7 @@ Only what was aimed at runs: with --sonar-port (SONAR_PORT) alone the locomotion
 skipped, with --bus (BUS) alone the sonar-stream ones, each with a reason saying so (pytest -rs),
 and the session header says what the kit is aimed at. With neither, both run on the built-in boards.
 """
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -70,7 +71,8 @@ def sonar_port(request):
     if given:
         yield given
         return
-    p, path = _serve("sonar", "--speed", "1")
+    board = os.environ.get("CONFORMANCE_SONAR")          # firmware: the 8051 core's board
+    p, path = _serve("sonar", "--speed", "1", *(["--sonar", board] if board else []))
     yield path
     _stop(p)
 

@@ -1,4 +1,5 @@
-"""The sonar board process: the App. 3 firmware model, three Polaroid 6500s and the UART TX.
+"""The sonar board process: the App. 3 firmware (the behavioural model, or with SONAR=firmware the
+compiled listing on the AT89C55 core), three Polaroid 6500s and the UART TX.
 
 The world ticks the board only in quanta where it has an event due. After each, the board writes
 the quantum's bytes to the sonar line pty (and its monitor), sends their frame times to the
@@ -25,7 +26,6 @@ class SonarHost:
     name = "sonar-board"
 
     def __init__(self, cfg, ping, line_out=None):
-        from emulators.boards.sonar import SonarBoard
         self.cfg = cfg
         self.sched = Scheduler()
         self.events = EventSink(self.sched, self.name)
@@ -37,8 +37,14 @@ class SonarHost:
         self._line_wired = self.faults.wires("sonar-serial", "board-sonar")
         self._insert = None                # (fault, byte) of an `insert-byte` waiting for an idle slot
         self._t0 = self._t1 = self._line_free = self._bit_ns = 0
-        self.board = SonarBoard(self.sched, self.events, ping=ping, tx=self._tx,
-                                on_pin=self.pins.log if self.pins.enabled else None)
+        on_pin = self.pins.log if self.pins.enabled else None
+        if getattr(cfg, "sonar", "model") == "firmware":
+            from emulators.boards.sonar_firmware import SonarFirmwareBoard
+            self.board = SonarFirmwareBoard(self.sched, self.events, ping=ping, tx=self._tx,
+                                            image=cfg.sonar_image, on_pin=on_pin)
+        else:
+            from emulators.boards.sonar import SonarBoard
+            self.board = SonarBoard(self.sched, self.events, ping=ping, tx=self._tx, on_pin=on_pin)
         for net, level in self.board.pins.items():     # the port latches and modules after reset
             self.pins.declare(net, level)
         self.pins.declare("TXD", 1)                    # the line idles at mark

@@ -36,6 +36,7 @@ a fault), the ALE/PSEN/RD/WR strobes.
 from __future__ import annotations
 
 from emulators.chips.mcs51 import isa
+from emulators.chips.mcs51.blocks import compile_block
 from emulators.chips.mcs51.polling import LoopSkipper
 from emulators.chips.mcs51.sfr import ACC, IMPLEMENTED, INTERRUPTS, P0, P3, PARITY, PSW, RESET, SP
 from emulators.chips.mcs51.timers import Timers
@@ -63,7 +64,7 @@ class AT89C55:
     """One AT89C55. `run(limit)` executes; the board reads `outputs` and calls `set_pin`."""
 
     def __init__(self, image: bytes | dict, *, protocol=None, xram: bytearray | None = None,
-                 skip_polling: bool = True):
+                 skip_polling: bool = True, blocks: bool = True):
         self.protocol = protocol or (lambda what, **detail: None)
         self.code = [0xFF] * (CODE_SPACE + 3)        # +3: operand fetches past the end read 0xFF
         self._ops = [UNPROGRAMMED] * (CODE_SPACE + 3)
@@ -79,6 +80,8 @@ class AT89C55:
         self._h = isa.make_handlers(self)
         self._h.append(self._unprogrammed)
         self.skipper = LoopSkipper(self) if skip_polling else None
+        # straight-line blocks by start PC (blocks.py); False everywhere: dispatch every instruction
+        self._blocks: list = [None if blocks else False] * (CODE_SPACE + 3)
         self._reported: set[str] = set()
         self.reset()
 
@@ -391,7 +394,7 @@ class AT89C55:
         loop nothing can end before `limit`; only with limit = NEVER), or FAULT (`halted`)."""
         if self.halted:
             return FAULT
-        ops, H, CYC, skipper = self._ops, self._h, CYCLES, self.skipper
+        ops, H, CYC, skipper, blocks = self._ops, self._h, CYCLES, self.skipper, self._blocks
         pc, cyc = self.pc, self.cycles
         irq_at = self._irq_at
         while True:
@@ -400,6 +403,16 @@ class AT89C55:
                 self._attn = False
                 self._interrupts()
                 pc, cyc, irq_at = self.pc, self.cycles, self._irq_at
+            block = blocks[pc]
+            if block is None:
+                block = blocks[pc] = compile_block(self, pc)
+            if block:
+                fn, n, end = block
+                if cyc + n < limit and cyc + n < irq_at:
+                    cyc += n
+                    fn()
+                    pc = end
+                    continue
             op = ops[pc]
             n = CYC[op]
             if cyc + n >= limit:

@@ -75,6 +75,8 @@ def load_hex(path, flash_bytes: int = FLASH_BYTES) -> dict[int, int]:
         raise HexError(f"{path}: not a text file (an Intel HEX image is ASCII)") from None
     except OSError as exc:
         raise HexError(f"{path}: cannot be read ({exc.strerror})") from None
+    except ValueError:                               # a path holding a NUL byte
+        raise HexError(f"{path!r}: not a usable file name") from None
     image = parse_hex(text, p.name, flash_bytes)
     if not image:
         raise HexError(f"{path}: holds no data records")

@@ -18,10 +18,12 @@ three times:
    (!TI)`, the echo-wait loop with no echo yet) does the same K times: the core moves to
    c0 + K*L with the state unchanged. With no bound at all it can never end: IDLE.
 4. A timer loop (`while (t < N) t = TH0 << 8 | TL0;`) changes its state each iteration, but if the
-   state after an iteration depends only on when it ran (checked: the same iteration from the
-   previous head state and from the one before give equal states), iteration j can be probed
-   alone from any earlier head state at its own start time. The first iteration that does not
-   come back to the head is found by bisection over [2, K-1] and the core moves to its start with
+   state after d iterations (d = 1..3) depends only on when they ran (checked: the same d
+   iterations from the previous head state and from the one before give equal states; SDCC's
+   compare leaves flags that depend on the previous reading, so d is 2 in the listing), the head
+   state before iteration j can be worked out from any earlier head state by running the d
+   iterations before it at their own start times. The first iteration that does not
+   come back to the head is found by bisection over [d, K-1] and the core moves to its start with
    the state the iteration before it left. The bisection takes the loop's exit condition to be
    monotone in time within the window (once the loop would leave, it would leave at any later
    iteration): true of comparisons of an up-counting timer with a bound, the only timer loops in
@@ -39,6 +41,7 @@ NEVER = 1 << 62
 TIMER_READS = 3                          # bits of cpu._reads: 1 timer 0, 2 timer 1, 4 TCON, 8 SCON
 TCON_READ = 4
 MIN_SKIP = 3                             # iterations below which probing costs more than stepping
+MAX_DEPTH = 3                            # iterations a timer loop's state may carry over
 
 
 class LoopSkipper:
@@ -53,6 +56,7 @@ class LoopSkipper:
         self.repeats = 0
         self.bad: set[int] = set()
         self._impure = False
+        self._exiting = False
         self.counts = {"skips": 0, "skipped_cycles": 0, "probes": 0}
 
     # ---- detection ---------------------------------------------------------------------------
@@ -101,20 +105,37 @@ class LoopSkipper:
             return self._moved(s0, c0, k, L)
         if not reads & TIMER_READS or k is None:     # a computation loop, not a poll
             return self._back(s0, bad=True)
-        if k < MIN_SKIP:
-            return None
-        s2 = self._iterate(s1, c0 + L, head, L)
-        if s2 is None:
-            return self._back(s0, bad=self._impure)
-        s2b = self._iterate(s0, c0 + L, head, L)
-        if s2b is None or not self._same(s2, s2b):   # the state carries over: not a poll
-            return self._back(s0, bad=True)
-        return self._bisect(s0, c0, head, L, k)
+        depth = self._depth(s0, s1, c0, head, L)
+        if depth is None or k < depth + MIN_SKIP:
+            return self._back(s0, bad=depth is None and not self._exiting)
+        return self._bisect(s0, c0, head, L, k, depth)
 
-    def _bisect(self, s0, c0: int, head: int, L: int, k: int):
+    def _depth(self, s0, s1, c0: int, head: int, L: int):
+        """The number of iterations d (1..MAX_DEPTH) after which the head state depends only on
+        when they ran, not on the state they started from (checked from s0 and from s1: a loop
+        that compares the previous iteration's reading leaves its flags (AC, OV) behind, d = 2)."""
+        self._exiting = False
+        for d in range(1, MAX_DEPTH + 1):
+            true = self._chain(s1, c0 + L, head, L, d)
+            if true is None:
+                self._exiting = not self._impure
+                return None
+            other = self._chain(s0, c0 + L, head, L, d)
+            if other is not None and self._same(true, other):
+                return d
+        return None
+
+    def _chain(self, state, start: int, head: int, L: int, n: int):
+        for i in range(n):
+            state = self._iterate(state, start + i * L, head, L)
+            if state is None:
+                return None
+        return state
+
+    def _bisect(self, s0, c0: int, head: int, L: int, k: int, d: int):
         def returns(j):
             """(head state before iteration j, after it) if iteration j comes back, else None."""
-            before = self._iterate(s0, c0 + (j - 1) * L, head, L)
+            before = self._chain(s0, c0 + (j - d) * L, head, L, d)
             if before is None:
                 return None
             after = self._iterate(before, c0 + j * L, head, L)
@@ -123,14 +144,16 @@ class LoopSkipper:
         last = returns(k - 1)
         if last is not None:                         # the whole window polls on
             return self._moved(last[1], c0, k, L)
-        lo, hi = 1, k - 1                            # iteration lo comes back, hi does not
+        lo, hi = d, k - 1                            # iteration lo comes back, hi does not
+        if returns(lo) is None:
+            return self._back(s0, bad=False)
         while hi - lo > 1:
             mid = (lo + hi) // 2
             if returns(mid) is not None:
                 lo = mid
             else:
                 hi = mid
-        before = self._iterate(s0, c0 + (hi - 1) * L, head, L)
+        before = self._chain(s0, c0 + (hi - d) * L, head, L, d)
         if before is None:                           # not monotone after all: step it
             return self._back(s0, bad=True)
         return self._moved(before, c0, hi, L)

@@ -198,6 +198,8 @@ class AT89C55:
                 (t.tl if a in (TL0, TL1) else t.th)[0 if a in (TL0, TH0) else 1] = v
             else:
                 sfr[a] = v
+                if a in (TCON, TMOD):
+                    self.timers.changed()
             self._irq_changed(hold=a in (IE, IP))
             return
         if a == SBUF:
@@ -294,6 +296,7 @@ class AT89C55:
         if bit in (2, 3):                            # INT0 / INT1
             x = bit - 2
             self.timers.gate_pins[x] = pin
+            self.timers.changed()
             it, ie = (IT0, IE0) if x == 0 else (IT1, IE1)
             if self.sfr[TCON] & it:
                 if not pin and old:
@@ -407,20 +410,26 @@ class AT89C55:
             if block is None:
                 block = blocks[pc] = compile_block(self, pc)
             if block:
-                fn, n, end = block
+                fn, n, branch = block
                 if cyc + n < limit and cyc + n < irq_at:
                     cyc += n
-                    fn()
-                    pc = end
-                    continue
-            op = ops[pc]
-            n = CYC[op]
-            if cyc + n >= limit:
-                self.pc, self.cycles = pc, cyc
-                return LIMIT
-            cyc += n
-            self.cycles = cyc
-            npc = H[op](pc)
+                    npc = fn()
+                    if npc > branch or skipper is None:     # no branch back (branch -1: none)
+                        pc = npc
+                        continue
+                    pc = branch                              # the skipper sees the branch
+                    self.cycles = cyc
+                else:
+                    block = None
+            if not block:
+                op = ops[pc]
+                n = CYC[op]
+                if cyc + n >= limit:
+                    self.pc, self.cycles = pc, cyc
+                    return LIMIT
+                cyc += n
+                self.cycles = cyc
+                npc = H[op](pc)
             if self._attn:
                 self._attn = False
                 self.pc = npc

@@ -24,7 +24,8 @@ three times:
    state before iteration j can be worked out from any earlier head state by running the d
    iterations before it at their own start times. The first iteration that does not
    come back to the head is found by bisection over [d, K-1] and the core moves to its start with
-   the state the iteration before it left. The bisection takes the loop's exit condition to be
+   the state the iteration before it left (the iteration it left at last time is tried first:
+   the listing's waits leave at the same one each time). The bisection takes the loop's exit condition to be
    monotone in time within the window (once the loop would leave, it would leave at any later
    iteration): true of comparisons of an up-counting timer with a bound, the only timer loops in
    the App. 3 firmware; `skip_polling=False` steps every instruction instead.
@@ -55,6 +56,7 @@ class LoopSkipper:
         self.length = -1
         self.repeats = 0
         self.bad: set[int] = set()
+        self.exits: dict[tuple[int, int], int] = {}   # (head, L) -> the iteration it last left at
         self._impure = False
         self._exiting = False
         self.counts = {"skips": 0, "skipped_cycles": 0, "probes": 0}
@@ -63,6 +65,8 @@ class LoopSkipper:
     def backward(self, pc: int, target: int, cycle: int, limit: int):
         """Called by the run loop after a jump from `pc` back to `target` (the core is at the
         head, at `cycle`). Returns None (go on), "skipped" (pc/cycles/state moved) or "idle"."""
+        if target in self.bad:                       # a computation loop: nothing to watch
+            return None
         if target != self.head:
             self.head, self.head_cycle, self.length, self.repeats = target, cycle, -1, 0
             return None
@@ -72,7 +76,7 @@ class LoopSkipper:
             self.length, self.repeats = length, 0
             return None
         self.repeats += 1
-        if self.repeats < 2 or target in self.bad:
+        if self.repeats < 2:
             return None
         cpu = self.cpu
         cpu._probing = True
@@ -126,11 +130,12 @@ class LoopSkipper:
         return None
 
     def _chain(self, state, start: int, head: int, L: int, n: int):
+        """The head state after n iterations from `state`, the first at cycle `start`."""
+        self._restore(state)
         for i in range(n):
-            state = self._iterate(state, start + i * L, head, L)
-            if state is None:
+            if not self._run_iteration(start + i * L, head, L):
                 return None
-        return state
+        return self._snap(head)
 
     def _bisect(self, s0, c0: int, head: int, L: int, k: int, d: int):
         def returns(j):
@@ -145,7 +150,15 @@ class LoopSkipper:
         if last is not None:                         # the whole window polls on
             return self._moved(last[1], c0, k, L)
         lo, hi = d, k - 1                            # iteration lo comes back, hi does not
-        if returns(lo) is None:
+        guess = self.exits.get((head, L))            # the last time: often the same iteration
+        if guess is not None and lo < guess <= hi:
+            if returns(guess) is None:
+                hi = guess
+                if returns(guess - 1) is not None:
+                    lo = guess - 1
+            else:
+                lo = guess
+        if hi - lo > 1 and returns(lo) is None:
             return self._back(s0, bad=False)
         while hi - lo > 1:
             mid = (lo + hi) // 2
@@ -156,6 +169,7 @@ class LoopSkipper:
         before = self._chain(s0, c0 + (hi - d) * L, head, L, d)
         if before is None:                           # not monotone after all: step it
             return self._back(s0, bad=True)
+        self.exits[(head, L)] = hi
         return self._moved(before, c0, hi, L)
 
     def _window(self, c0: int, limit: int, reads: int) -> int:
@@ -174,26 +188,33 @@ class LoopSkipper:
     def _iterate(self, state, start: int, head: int, L: int):
         """The head state after one iteration from `state` at cycle `start`, or None if it does
         not come back to `head` after exactly L cycles (or would write outside)."""
+        self._restore(state)
+        return self._snap(head) if self._run_iteration(start, head, L) else None
+
+    def _run_iteration(self, start: int, head: int, L: int) -> bool:
+        """One iteration on the core as it is; True if it came back to `head` after L cycles."""
         from emulators.chips.mcs51.core import CYCLES, Fault
         cpu = self.cpu
-        self._restore(state)
         self.counts["probes"] += 1
         self._impure = False
-        ops, H = cpu._ops, cpu._h
+        ops, H, blocks = cpu._ops, cpu._h, cpu._blocks
         pc, cyc, end = head, start, start + L
         cpu.cycles = start
         try:
             while cyc < end:
+                block = blocks[pc]                   # straight-line blocks as in the run loop
+                if block and cyc + block[1] <= end:
+                    cyc += block[1]
+                    pc = block[0]()
+                    continue
                 op = ops[pc]
                 cyc += CYCLES[op]
                 cpu.cycles = cyc
                 pc = H[op](pc)
         except Fault:
             self._impure = True
-            return None
-        if cyc != end or pc != head:
-            return None
-        return self._snap(head)
+            return False
+        return cyc == end and pc == head
 
     def _snap(self, pc: int):
         cpu = self.cpu

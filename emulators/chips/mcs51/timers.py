@@ -30,6 +30,7 @@ class Timers:
         self.synced = 0                  # cycle up to which the registers are current
         self.t1_overflows = 0            # timer 1 overflows since reset (serial port clock)
         self.gate_pins = [1, 1]          # INT0, INT1 pin levels (for GATE)
+        self.changed()
 
     def state(self) -> tuple:
         return (tuple(self.tl), tuple(self.th), self.synced, self.t1_overflows)
@@ -37,6 +38,15 @@ class Timers:
     def restore(self, st: tuple) -> None:
         self.tl, self.th = list(st[0]), list(st[1])
         self.synced, self.t1_overflows = st[2], st[3]
+        self.changed()
+
+    def changed(self) -> None:
+        """TMOD, TCON's TR bits or a gate pin changed (the core calls this after the write)."""
+        self._config = None
+
+    def _configure(self) -> tuple:
+        self._config = (self._mode(0), self._counts_cycles(0), self._counts_cycles(1))
+        return self._config
 
     # ---- which counters run ------------------------------------------------------------------
     def _mode(self, x: int) -> int:
@@ -63,18 +73,18 @@ class Timers:
         if n <= 0:
             return
         self.synced = cycle
-        mode0 = self._mode(0)
+        mode0, run0, run1 = self._config or self._configure()
         if mode0 == 3:
-            if self._counts_cycles(0):
+            if run0:
                 self._advance8(0, n, TF0, reload=False)
             if self.sfr[0x88] & TR1:     # TH0 as an 8-bit timer under TR1, overflow -> TF1
                 total = self.th[0] + n
                 self.th[0] = total & 0xFF
                 if total > 0xFF:
                     self.sfr[0x88] |= TF1
-        elif self._counts_cycles(0):
+        elif run0:
             self._advance(0, n)
-        if self._counts_cycles(1):
+        if run1:
             self._advance(1, n)
 
     def _advance(self, x: int, n: int) -> None:

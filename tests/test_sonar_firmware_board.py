@@ -144,3 +144,20 @@ def test_a_bad_image_is_one_line_and_exit_2_before_the_run(tmp_path):
     assert r.returncode == 2 and "beyond the AT89C55's 20 KB flash" in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_a_whole_run_with_the_firmware_board_traces_its_pins_and_line(tmp_path):
+    """SONAR=firmware in a run: its packets go onto the line, wires.vcd has the board's nets
+    (the behavioural board's set) with INIT1 toggling, serial.log its bytes."""
+    from wire.inproc import run_inprocess
+    summary = run_inprocess("wander", "empty", seed=1, until_s=1.5, out_dir=tmp_path, sonar="firmware", vcd=True)
+    assert summary["sonar"]["packets_sent"] >= 2 and summary["inputs"]["SONAR"] == "firmware"
+    vcd = (tmp_path / "wires.vcd").read_text()
+    scope = vcd.split("$scope module sonar $end", 1)[1].split("$upscope", 1)[0]
+    names = [line.split()[4] for line in scope.strip().splitlines()]
+    assert names == [f"{s}{m}" for m in (1, 2, 3) for s in ("INIT", "BINH", "ECHO")] + \
+        [f"SENSOR_{b}" for b in (0, 45, 90, 135, 180, 225, 270, 315, 360)] + ["TXD"]
+    code = scope.strip().splitlines()[0].split()[3]                  # INIT1's identifier
+    changes = [line for line in vcd.split("$enddefinitions", 1)[1].splitlines() if line[1:] == code]
+    assert len(changes) >= 6
+    assert sum(1 for line in (tmp_path / "serial.log").read_text().splitlines() if line.split()[1:3] == ["53", "S"]) >= 2

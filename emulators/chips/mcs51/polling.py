@@ -57,6 +57,7 @@ class LoopSkipper:
         self.repeats = 0
         self.bad: set[int] = set()
         self.exits: dict[tuple[int, int], int] = {}   # (head, L) -> the iteration it last left at
+        self.depths: dict[tuple[int, int], int] = {}  # (head, L) -> its verified depth
         self._impure = False
         self._exiting = False
         self.counts = {"skips": 0, "skipped_cycles": 0, "probes": 0}
@@ -119,13 +120,15 @@ class LoopSkipper:
         when they ran, not on the state they started from (checked from s0 and from s1: a loop
         that compares the previous iteration's reading leaves its flags (AC, OV) behind, d = 2)."""
         self._exiting = False
-        for d in range(1, MAX_DEPTH + 1):
+        known = self.depths.get((head, L))           # verified before: check that depth first
+        for d in ([known] if known else []) + list(range(1, MAX_DEPTH + 1)):
             true = self._chain(s1, c0 + L, head, L, d)
             if true is None:
                 self._exiting = not self._impure
                 return None
             other = self._chain(s0, c0 + L, head, L, d)
             if other is not None and self._same(true, other):
+                self.depths[(head, L)] = d
                 return d
         return None
 
@@ -138,39 +141,40 @@ class LoopSkipper:
         return self._snap(head)
 
     def _bisect(self, s0, c0: int, head: int, L: int, k: int, d: int):
-        def returns(j):
-            """(head state before iteration j, after it) if iteration j comes back, else None."""
-            before = self._chain(s0, c0 + (j - d) * L, head, L, d)
-            if before is None:
-                return None
-            after = self._iterate(before, c0 + j * L, head, L)
-            return None if after is None else (before, after)
+        memo: dict[int, object] = {}
 
-        last = returns(k - 1)
-        if last is not None:                         # the whole window polls on
-            return self._moved(last[1], c0, k, L)
-        lo, hi = d, k - 1                            # iteration lo comes back, hi does not
-        guess = self.exits.get((head, L))            # the last time: often the same iteration
-        if guess is not None and lo < guess <= hi:
-            if returns(guess) is None:
+        def after(j):
+            """The head state after iteration j if it comes back to the head, else None (its
+            head state worked out from s0 by the d iterations before it)."""
+            if j not in memo:
+                before = self._chain(s0, c0 + (j - d) * L, head, L, d)
+                memo[j] = None if before is None else self._iterate(before, c0 + j * L, head, L)
+            return memo[j]
+
+        lo, hi = d, None                             # iterations up to d came back (checked)
+        guess = self.exits.get((head, L))            # where it left last time: often the same
+        if guess is not None and lo < guess < k:
+            if after(guess) is None:
                 hi = guess
-                if returns(guess - 1) is not None:
+                if guess - 1 > lo and after(guess - 1) is not None:
                     lo = guess - 1
             else:
                 lo = guess
-        if hi - lo > 1 and returns(lo) is None:
-            return self._back(s0, bad=False)
-        while hi - lo > 1:
+        if hi is None:
+            if after(k - 1) is not None:             # the whole window polls on
+                return self._moved(memo[k - 1], c0, k, L)
+            hi = k - 1
+        while hi - lo > 1:                           # lo comes back, hi does not
             mid = (lo + hi) // 2
-            if returns(mid) is not None:
+            if after(mid) is not None:
                 lo = mid
             else:
                 hi = mid
-        before = self._chain(s0, c0 + (hi - d) * L, head, L, d)
-        if before is None:                           # not monotone after all: step it
+        state = after(hi - 1)                        # the head state before iteration hi
+        if state is None:                            # not monotone after all: step it
             return self._back(s0, bad=True)
         self.exits[(head, L)] = hi
-        return self._moved(before, c0, hi, L)
+        return self._moved(state, c0, hi, L)
 
     def _window(self, c0: int, limit: int, reads: int) -> int:
         cpu = self.cpu

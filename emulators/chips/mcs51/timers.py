@@ -45,7 +45,7 @@ class Timers:
         self._config = None
 
     def _configure(self) -> tuple:
-        self._config = (self._mode(0), self._counts_cycles(0), self._counts_cycles(1))
+        self._config = (self._mode(0), self._counts_cycles(0), self._counts_cycles(1), self._mode(1))
         return self._config
 
     # ---- which counters run ------------------------------------------------------------------
@@ -73,7 +73,7 @@ class Timers:
         if n <= 0:
             return
         self.synced = cycle
-        mode0, run0, run1 = self._config or self._configure()
+        mode0, run0, run1, mode1 = self._config or self._configure()
         if mode0 == 3:
             if run0:
                 self._advance8(0, n, TF0, reload=False)
@@ -83,9 +83,25 @@ class Timers:
                 if total > 0xFF:
                     self.sfr[0x88] |= TF1
         elif run0:
-            self._advance(0, n)
+            if mode0 == 1:               # the listing's timer 0: 16 bits, inline
+                total = ((self.th[0] << 8) | self.tl[0]) + n
+                if total > 0xFFFF:
+                    self.sfr[0x88] |= TF0
+                self.th[0], self.tl[0] = (total >> 8) & 0xFF, total & 0xFF
+            else:
+                self._advance(0, n)
         if run1:
-            self._advance(1, n)
+            if mode1 == 2 and mode0 != 3:    # the baud generator: 8-bit auto-reload, inline
+                tl = self.tl[1] + n
+                if tl <= 0xFF:
+                    self.tl[1] = tl
+                else:
+                    rem, period = tl - 0x100, 0x100 - self.th[1]
+                    self.t1_overflows += 1 + rem // period
+                    self.tl[1] = self.th[1] + rem % period
+                    self.sfr[0x88] |= TF1
+            else:
+                self._advance(1, n)
 
     def _advance(self, x: int, n: int) -> None:
         mode = self._mode(x)

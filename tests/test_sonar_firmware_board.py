@@ -161,3 +161,11 @@ def test_a_whole_run_with_the_firmware_board_traces_its_pins_and_line(tmp_path):
     changes = [line for line in vcd.split("$enddefinitions", 1)[1].splitlines() if line[1:] == code]
     assert len(changes) >= 6
     assert sum(1 for line in (tmp_path / "serial.log").read_text().splitlines() if line.split()[1:3] == ["53", "S"]) >= 2
+
+
+def test_the_model_with_timings_measured_on_the_core_starts_its_packets_within_one_bit():
+    from emulators.boards.sonar import MEASURED_TIMING
+    fw = packets(run(SonarFirmwareBoard, 3 * S)[1])
+    model = packets(run(SonarBoard, 3 * S, timing=MEASURED_TIMING)[1])
+    assert len(fw) == len(model) == 6
+    assert all(abs(b[0] - a[0]) < 416_667 for a, b in zip(model, fw)), [b[0] - a[0] for a, b in zip(model, fw)]

@@ -157,6 +157,16 @@ class FirmwareTiming:
         return 9 * self.float_cycles_per_distance + self.printf_entry_cycles
 
 
+# FirmwareTiming re-derived from the AT89C55 core running the compiled listing (SONAR=firmware,
+# README "The sonar firmware on an 8051"): the loops' exit latencies folded into the straight-line
+# figures, the float code and printf as measured (15 922 cycles, not 11 100). With it the model's
+# packets start within 10 us of the core's (one bit is 417 us). Not the default: switching it
+# moves the golden digests (the lead's call).
+MEASURED_TIMING = FirmwareTiming(startup_cycles=805, group_entry_cycles=50, timer0_restart_cycles=30,
+                                 init_low_cycles=27, float_cycles_per_distance=1700,
+                                 printf_entry_cycles=622)
+
+
 def distance_in(ticks: int) -> int:
     """`(sensor_echo_time * 13.02) / 1800` in SDCC's 32-bit float, assigned to an unsigned int."""
     return int(np.float32(ticks) * DISTANCE_MUL / DISTANCE_DIV)

@@ -7,14 +7,14 @@ STAMP  := $(VENV)/.installed
 # make sim forwards the known variables (from the command line or the environment) and every other
 # command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
 # ones instead of make dropping it. Values are passed unexpanded and single-quoted (OUT with spaces).
-SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG AFFINITY PARAMS CONTROLLER PROGRAM CONTROLLER_WAIT VIEW PAUSED CONSOLE
+SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG AFFINITY PARAMS CONTROLLER PROGRAM CONTROLLER_WAIT VIEW PAUSED CONSOLE SONAR SONAR_IMAGE
 MAKE_VARS := PYTHON SONAR_PORT BUS RUN C_PROGRAM CC MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
 CMDLINE_VARS = $(foreach v,$(.VARIABLES),$(if $(filter command line,$(origin $(v))),$(v)))
 shell_quote = '$(subst ','\'',$(1))'
 SIM_ARGS = $(strip $(foreach v,$(filter-out $(CMDLINE_VARS),$(SIM_VARS)),$(if $(value $(v)),$(call shell_quote,$(v)=$(value $(v))))) \
            $(foreach v,$(filter-out $(MAKE_VARS),$(CMDLINE_VARS)),$(call shell_quote,$(v)=$(value $(v)))))
 
-.PHONY: sim view test conformance bench campaign clean controller-c
+.PHONY: sim view test conformance bench campaign clean controller-c firmware
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -39,6 +39,16 @@ test: $(STAMP)
 # SONAR_PORT=<serial device or pty>, BUS=<bus endpoint socket>: aim the kit at an outside device
 conformance: $(STAMP)
 	$(PY) -m pytest tests/conformance $(if $(SONAR_PORT),--sonar-port=$(SONAR_PORT)) $(if $(BUS),--bus=$(BUS))
+
+# The sonar board's firmware (App. 3) for the AT89C55, compiled with SDCC into the committed image.
+# SDCC's own output names (.asm/.rel/.lst/.map/...) go to a scratch directory; only the .ihx is kept.
+FIRMWARE := emulators/firmware/sonar
+SDCC_FLAGS := -mmcs51 --model-small --code-size 20480
+firmware: $(FIRMWARE).ihx
+$(FIRMWARE).ihx: $(FIRMWARE).c
+	@command -v sdcc >/dev/null || { echo "make firmware: sdcc not found (apt-get install -y sdcc)"; exit 2; }
+	@tmp=$$(mktemp -d) && cp $< $$tmp/sonar.c && (cd $$tmp && sdcc $(SDCC_FLAGS) sonar.c) && cp $$tmp/sonar.ihx $@ && rm -rf $$tmp
+	@echo "make firmware: $@ (SDCC $$(sdcc --version | sed -n 's/.* \([0-9]*\.[0-9]*\.[0-9]*\) .*/\1/p'))"
 
 bench: $(STAMP)
 	$(PY) -m wire.bench

@@ -74,6 +74,8 @@ class RunConfig:
     view: bool = False                    # VIEW=1: the live page (wire/view.py), fed by taps
     paused: bool = False                  # PAUSED=1: the world waits before its first quantum
     console: bool = False                 # CONSOLE=1: the listing's printf shown live
+    sonar: str = "model"                  # SONAR: the behavioural board, or "firmware" (the 8051 core)
+    sonar_image: str | None = None        # SONAR_IMAGE: an Intel HEX image for SONAR=firmware
     extra: dict = field(default_factory=dict)
 
     @property
@@ -296,6 +298,7 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
     for name in ("VIEW", "PAUSED", "CONSOLE"):        # watching and control: no trace changes
         if v.get(name):
             setattr(cfg, name.lower(), _switch(name, v[name]))
+    _sonar(cfg, v.get("SONAR"), v.get("SONAR_IMAGE"))
     return cfg
 
 
@@ -332,6 +335,29 @@ def _program(text: str) -> str:
     elif p.suffix != ".c" and not os.access(p, os.X_OK):
         raise ConfigError(f"PROGRAM={_q(text)}: neither a .c file nor an executable")
     return str(p.resolve())
+
+
+SONAR_BOARDS = ("model", "firmware")
+
+
+def _sonar(cfg: RunConfig, board: str | None, image: str | None) -> None:
+    """SONAR: model (the behavioural board) or firmware (the AT89C55 core running an image);
+    SONAR_IMAGE: an Intel HEX image read and checked whole now (it implies SONAR=firmware)."""
+    if board is not None:
+        if board not in SONAR_BOARDS:
+            raise ConfigError(f"SONAR={_q(board)}: must be model or firmware")
+        cfg.sonar = board
+    if image is None:
+        return
+    if board == "model":
+        raise ConfigError(f"SONAR_IMAGE={_q(image)}: needs SONAR=firmware (the model runs no image)")
+    from emulators.chips.mcs51 import HexError, load_hex
+    try:
+        load_hex(image)
+    except HexError as exc:
+        raise ConfigError(f"SONAR_IMAGE={_q(image)}: {exc}") from None
+    cfg.sonar = "firmware"
+    cfg.sonar_image = str(Path(image).resolve())
 
 
 def _map(text: str) -> str:

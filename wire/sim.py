@@ -43,7 +43,7 @@ CHILD_ENV = {**os.environ, "OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 VARIABLES = ["MISSION", "ROOM", "SEED", "UNTIL", "SPEED", "FAULTS", "OUT", "START", "MAP", "DEST",
              "TARGET", "SENSOR7", "DEFUZZ", "TRACE", "VCD", "BUSLOG", "OVERWRITE", "WATCHDOG",
              "AFFINITY", "PARAMS", "CONTROLLER", "PROGRAM", "CONTROLLER_WAIT", "VIEW", "PAUSED",
-             "CONSOLE"]
+             "CONSOLE", "SONAR", "SONAR_IMAGE"]
 
 
 HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Running missions"
@@ -77,6 +77,9 @@ HELP_VARIABLES = [        # (variable, meaning, default) for --help; README "Run
     ("PAUSED", "1 starts paused until resumed from the page or `python -m wire.view control OUT "
                "resume` (serves the page too)", "0"),
     ("CONSOLE", "1 shows the listing's printf output live", "0"),
+    ("SONAR", "the sonar board: model (behavioural) or firmware (App. 3 on the 8051 core)", "model"),
+    ("SONAR_IMAGE", "an Intel HEX firmware image for the 8051 core (implies SONAR=firmware)",
+     "emulators/firmware/sonar.ihx"),
 ]
 
 

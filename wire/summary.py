@@ -125,7 +125,8 @@ def run_inputs(cfg: RunConfig) -> dict:
             "VCD": "1" if cfg.vcd else "0", "BUSLOG": cfg.bus_format,
             "PARAMS": format_params(cfg.extra),
             "CONTROLLER": cfg.controller, "PROGRAM": cfg.program,
-            "CONTROLLER_WAIT": None if cfg.controller != "external" else repr(float(cfg.controller_wait_s))}
+            "CONTROLLER_WAIT": None if cfg.controller != "external" else repr(float(cfg.controller_wait_s)),
+            "SONAR": cfg.sonar, "SONAR_IMAGE": cfg.sonar_image}
 
 
 def given(argv: list[str]) -> dict:

@@ -8,13 +8,14 @@
   command to exit, real-time factor, CPU ms per virtual second and peak RSS of each process,
   bus cycles per wall second, sonar bytes; the map run at trace off once more with AFFINITY=off
   (the kernel placing the processes), beside the default placement (wire/affinity.py);
-* `map` again with CONTROLLER=c (the thesis's program in C on the runtime, when gcc is there):
+* `map` again with SONAR=firmware (the sonar board on the 8051 core), and with CONTROLLER=c (the thesis's program in C on the runtime, when gcc is there):
   the controller's CPU per virtual second, the C program's included (its process is the
   controller process's child, waited for);
 * the same missions in one process (wire/inproc.py), tracing off;
 * start-up: a run of one quantum, command to its first quantum and command to exit;
 * ISA cycles to a locomotion-board process: posted writes per second, read round trip;
 * the acoustics cost per ping in rooms of 4, 40 and 400 wall faces (wire/bench_acoustics.py);
+* the sonar board on the 8051 core (SONAR=firmware) alone: its real-time factor;
 * campaign throughput: runs per hour of a campaign of short five-process runs (wander, empty,
   10 virtual s) on a Dask LocalCluster of 1 and of 2 workers (cluster start-up apart).
 Prints a table and writes bench.json.
@@ -56,21 +57,22 @@ def calibration() -> dict:
 
 
 def run_sim(mission: str, room: str, until: float, trace: str, affinity: str = "auto",
-            controller: str = "python") -> dict:
+            controller: str = "python", sonar: str = "model") -> dict:
     with tempfile.TemporaryDirectory(prefix=f"bench-{mission}-") as tmp:     # nothing left in /tmp
-        return _run_sim_in(Path(tmp) / "run", mission, room, until, trace, affinity, controller)
+        return _run_sim_in(Path(tmp) / "run", mission, room, until, trace, affinity, controller, sonar)
 
 
 def _run_sim_in(out: Path, mission: str, room: str, until: float, trace: str, affinity: str = "auto",
-                controller: str = "python") -> dict:
+                controller: str = "python", sonar: str = "model") -> dict:
     cmd = [sys.executable, "-m", "wire.sim", f"MISSION={mission}", f"ROOM={room}", f"UNTIL={until}",
-           "SEED=1", f"OUT={out}", f"AFFINITY={affinity}", *TRACES[trace], f"CONTROLLER={controller}"]
+           "SEED=1", f"OUT={out}", f"AFFINITY={affinity}", *TRACES[trace], f"CONTROLLER={controller}",
+           f"SONAR={sonar}"]
     t0 = time.perf_counter()
     subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     wall = time.perf_counter() - t0                 # command to exit, start-up included
     s = json.loads((out / "summary.json").read_text())
     vs = s["virtual_seconds"]
-    return {"mission": mission, "controller": controller, "trace": trace, "affinity": affinity,
+    return {"mission": mission, "controller": controller, "sonar": sonar, "trace": trace, "affinity": affinity,
             "virtual_s": vs, "wall_s": round(wall, 2),
             "start_up_s": s.get("start_up_seconds"), "quanta_rtf": s.get("quanta_rtf"),
             "rtf": round(vs / wall, 1), "run_wall_s": s["wall_seconds"],
@@ -151,6 +153,23 @@ def isa_cycles(reads: int = 5000, quanta: int = 400) -> dict:
             "write_us": round(1e6 * write_s / writes, 2)}
 
 
+def sonar_firmware(virtual_s: float = 20.0) -> dict:
+    """The sonar board on the AT89C55 core (SONAR=firmware) alone: the App. 3 image firing its
+    nine transducers at echoes of 8-9 ms, bytes and pins dropped; real-time factor of the board."""
+    from emulators.boards.sonar_firmware import SonarFirmwareBoard
+    from wire.sched import MS, S, Scheduler
+    sched, frames = Scheduler(), []
+    board = SonarFirmwareBoard(sched, lambda ev: None,
+                               ping=lambda idx: [[8 * MS + 123_457 * i] for i in idx],
+                               tx=lambda t, byte, bit: frames.append(byte))
+    board.start()
+    wall0, cpu0 = time.perf_counter(), time.process_time()
+    sched.run_until(int(virtual_s * S))
+    wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
+    return {"virtual_s": virtual_s, "wall_s": round(wall, 2), "rtf": round(virtual_s / wall, 1),
+            "cpu_rtf": round(virtual_s / cpu, 1), "bytes": len(frames)}
+
+
 def acoustics() -> list[dict]:
     from wire.bench_acoustics import acoustics_cost
     return [acoustics_cost(n) for n in ACOUSTICS_WALLS]
@@ -185,7 +204,8 @@ def campaign_throughput(workers: int, runs: int = CAMPAIGN_RUNS) -> dict:
 
 def main() -> int:
     results = {"cpus": os.cpu_count(), "calibration": calibration(), "start_up": start_up(),
-               "isa": isa_cycles(), "runs": [], "in_process": [], "acoustics": acoustics()}
+               "isa": isa_cycles(), "runs": [], "in_process": [], "acoustics": acoustics(),
+               "sonar_firmware": sonar_firmware()}
     for mission, room, until in RUNS:
         for trace in TRACES:
             results["runs"].append(run_sim(mission, room, until, trace))
@@ -195,6 +215,7 @@ def main() -> int:
     results["campaign_throughput"] = [campaign_throughput(w) for w in (1, 2)]
     if shutil.which("gcc"):
         results["runs"].append(run_sim("map", "thesis-fig81", 60, "on", controller="c"))
+    results["runs"].append(run_sim("map", "thesis-fig81", 60, "on", sonar="firmware"))
     results["calibration_after"] = calibration()
     print_table(results)
     Path("bench.json").write_text(json.dumps(results, indent=2) + "\n")
@@ -210,7 +231,8 @@ def print_table(r: dict) -> None:
     for run in r["runs"]:
         cpu = "/".join(f"{v:g}" for v in run["cpu_ms_per_vs"].values())
         rss = "/".join(f"{(v or 0) / 1024:.0f}" for v in run["peak_rss_kb"].values())
-        name = run["mission"] + ("/c" if run.get("controller") == "c" else "")
+        name = run["mission"] + ("/c" if run.get("controller") == "c" else "") + \
+            ("/fw" if run.get("sonar") == "firmware" else "")
         print(f"{name:<8} {run['trace']:<5} {run['affinity']:<8} {run['virtual_s']:>6.0f} "
               f"{run['wall_s']:>7.2f} {run['rtf']:>6} {run['quanta_rtf'] or 0:>6.1f} "
               f"{run['bus_cycles_per_wall_s']:>9} {run['sonar_bytes']:>7}  {cpu:<38} {rss}")
@@ -225,6 +247,9 @@ def print_table(r: dict) -> None:
         print(f"campaign throughput: {c['workers']} worker(s), {c['runs']} runs of {c['virtual_s_each']:g} "
               f"virtual s (five processes) in {c['wall_s']} s = {c['runs_per_hour']} runs/hour "
               f"(LocalCluster start {c['cluster_start_s']} s apart)")
+    fw = r["sonar_firmware"]
+    print(f"sonar board on the 8051 core alone: {fw['virtual_s']:g} virtual s in {fw['wall_s']} s = "
+          f"{fw['rtf']}x real time ({fw['cpu_rtf']}x per CPU second, {fw['bytes']} bytes sent)")
     for a in r["acoustics"]:
         print(f"acoustics: {a['walls']} walls {a.get('ms_per_ping')} ms per ping, "
               f"peak {a.get('peak_mb')} MB")

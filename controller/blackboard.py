@@ -51,6 +51,7 @@ class Blackboard:
         self.door_detected = 0
 
         self.concave_corner_complete = 0
+        self.concave_turns = 0                   # not the listing's: corners turned (policy drive_on_concave)
         self.distance_behind = 0
         self.distance_to_start_of_convex_corner_or_door = 0
 

@@ -14,6 +14,7 @@ from controller.ports import forward, reverse
 
 def _turn(bb, left_dir: int, right_dir: int, diagonal: int, side: int) -> None:
     bb.concave_corner = 1
+    bb.concave_turns += 1                  # for Detect_Convex_Corner_Or_Door's drive_on_concave
     bb.concave_left_motor_speed = 2
     bb.concave_left_motor_direction = left_dir
     bb.concave_right_motor_speed = 2

@@ -21,6 +21,20 @@ robot to give 90 deg, so its pivot differed from that geometry by ~9 %; with 82 
 leaves a convex corner heading 8-10 deg off the new edge, 23-25 in out, where no
 Follow_Left_Wall rule turns it back (side 17-20 in), and leg 2 of the Fig. 81 map comes out
 62-66 in against 46; with 90 deg it is 48-49 in (the thesis's robot: 37), seeds 1-4.
+
+Policy params["drive_on_concave"] (issue 13; default "listing"): the 9.5 s drive-on is one blind
+delay, and Detect_Concave_Corner wins the arbitration during it when the robot meets a wall ahead
+(a false convex detection near a corner, or a real one whose next wall is near). The listing then
+carries on its script: the robot, turned along the new wall, reads a wall beside it, so it records
+a door and backs up `while (distance[side] < 20)` along a wall that never ends, into the wall
+behind (a `stuck` failure; on the generated rooms "door where the room has concave").
+  "listing" as printed.
+  "abandon": when a concave corner was turned during the drive-on, that corner is the landmark
+      (Mapping has recorded it and the counters count from it); the manoeuvre ends there with no
+      convex corner or door and no counter reset, and edge following resumes.
+Why not the default: the listing and 4.4.3 describe the drive-on as a fixed distance with no
+exit; a wall ahead inside it is a case neither mentions (the thesis's rooms had none), so the
+fix stays a policy. A {"kind": "policy"} event marks each abandoned manoeuvre.
 """
 from __future__ import annotations
 
@@ -97,9 +111,14 @@ def _handle(bb, side: int, left_edge: bool) -> bool:
         Reset_Motor_Counters()
         return True
 
+    turns = bb.concave_turns
     _drive(bb, 3, forward, 3, forward)
     bb.convex_corner_or_door_behaviour_active = 1
     OSTimeDlyHMSM(0, 0, 9, 500)
+    if bb.concave_turns != turns and bb.params.get("drive_on_concave", "listing") == "abandon":
+        bb.emit("policy", name="drive_on_concave", value="abandon", side=bb.distance[side])
+        bb.convex_corner_or_door_behaviour_active = 0
+        return False
     _drive(bb, 0, reverse, 0, reverse)
     OSTimeDlyHMSM(0, 0, 0, 500)
 

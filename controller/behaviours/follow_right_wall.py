@@ -24,20 +24,26 @@ results were the same", 6.3.1); the printed rule cannot give that, so it is take
 (the function is Follow_Left_Wall's text with 6 -> 2 and 7 -> 1 applied everywhere but here).
 When the two readings would give different outputs, a {"kind": "policy"} event says so at the
 first 10 ms pass of each such stretch (which rule acted, and the two diagonals).
+The "far_band" policy (follow_left_wall.py) acts here mirrored.
 """
 from __future__ import annotations
 
-from controller.behaviours.follow_left_wall import follow_outputs, set_follow
+from controller.behaviours.follow_left_wall import FarBandReport, far_band, follow_outputs, set_follow
 from controller.kernel import OSTimeDlyHMSM
 
 POLICY = "right_wall_last_rule"
 
 
-def right_outputs(bb, d) -> tuple[tuple[int, int], bool]:
+def right_outputs(bb, d, band: FarBandReport | None = None) -> tuple[tuple[int, int], bool]:
     """(left_o, right_o) under the policy, and whether the printed rule would differ."""
-    mirrored = follow_outputs(d[2], d[1], d[1], -1)
-    printed = follow_outputs(d[2], d[1], d[7], -1)
+    on = far_band(bb)
     listing = bb.params.get(POLICY, "mirrored") == "listing"
+    d_last = d[7] if listing else d[1]
+    mirrored = follow_outputs(d[2], d[1], d[1], -1, on)
+    printed = follow_outputs(d[2], d[1], d[7], -1, on)
+    if on and band is not None:
+        band.note(bb, d[2], d[1], printed if listing else mirrored,
+                  follow_outputs(d[2], d[1], d_last, -1))
     return (printed if listing else mirrored), mirrored != printed
 
 
@@ -45,13 +51,14 @@ def Follow_Right_Wall(data) -> None:
     bb = data
     OSTimeDlyHMSM(0, 0, 2, 0)
     differing = False
+    band = FarBandReport()
     while True:
         if bb.locked_onto_right_wall:
             if bb.stop == 1:
                 set_follow(bb, 0, 0)
             else:
                 d = bb.distance
-                outputs, differs = right_outputs(bb, d)
+                outputs, differs = right_outputs(bb, d, band)
                 if differs and not differing:
                     bb.emit("policy", name=POLICY, value=bb.params.get(POLICY, "mirrored"),
                             side=d[2], d1=d[1], d7=d[7], outputs=list(outputs))

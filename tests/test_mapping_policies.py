@@ -1,0 +1,49 @@
+"""Issue 13's fix policies for mapping other rooms: far_band and drive_on_concave.
+
+far_band (controller/behaviours/follow_left_wall.py): the printed edge-following rules steer back
+towards the edge only while the side reads 12-16 in; "steer" also steers back at 17-20 in while the
+diagonal shows the wall running on (<= 30 in). Checked on the rule arithmetic over every reading
+the rules can tell apart: the listing's outputs are unchanged by the default, and "steer" differs
+exactly in its band.
+
+drive_on_concave (controller/behaviours/detect_convex_corner_or_door.py): a concave corner turned
+during the convex manoeuvre's blind 9.5 s drive-on ends the manoeuvre with no convex/door landmark
+under "abandon"; as printed the robot records a door and backs up along the wall it now follows.
+"""
+from __future__ import annotations
+
+import pytest
+
+from controller.behaviours.follow_left_wall import follow_outputs
+from wire.config import ConfigError, policy_params
+
+READINGS = range(0, 45)
+
+
+@pytest.mark.parametrize("sign", [+1, -1])
+def test_far_band_steer_acts_only_in_its_band(sign):
+    for side in READINGS:
+        for diag in READINGS:
+            for d_last in (diag, 99):
+                listing = follow_outputs(side, diag, d_last, sign)
+                steer = follow_outputs(side, diag, d_last, sign, far_band=True)
+                if 17 <= side <= 20 and diag <= 30:
+                    # one step towards the edge from what the printed rules gave
+                    assert steer == (listing[0] - sign, listing[1] + sign), (side, diag)
+                else:
+                    assert steer == listing, (side, diag)
+
+
+def test_far_band_steers_a_robot_heading_away_back_to_the_wall():
+    # left edge, 18 in out, 3 deg away: the -60 deg diagonal reads ~23 in
+    assert follow_outputs(18, 23, 23, +1) == (3, 3)                    # printed: straight on
+    assert follow_outputs(18, 23, 23, +1, far_band=True) == (2, 4)     # steer: veer left, to it
+    # the wall ends ahead (diagonal into the open): straight on, as printed, for the convex corner
+    assert follow_outputs(19, 45, 45, +1, far_band=True) == (3, 3)
+
+
+def test_the_policies_are_params_a_user_can_set():
+    assert policy_params("PARAMS", "far_band=steer,drive_on_concave=abandon") == {
+        "far_band": "steer", "drive_on_concave": "abandon"}
+    with pytest.raises(ConfigError, match="far_band"):
+        policy_params("PARAMS", "far_bands=steer")

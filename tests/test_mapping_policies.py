@@ -12,6 +12,8 @@ under "abandon"; as printed the robot records a door and backs up along the wall
 """
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from controller.behaviours.follow_left_wall import follow_outputs
@@ -47,3 +49,38 @@ def test_the_policies_are_params_a_user_can_set():
         "far_band": "steer", "drive_on_concave": "abandon"}
     with pytest.raises(ConfigError, match="far_band"):
         policy_params("PARAMS", "far_bands=steer")
+
+
+# ---------------------------------------------------------------- drive_on_concave, in a small room
+ROOM = str(Path(__file__).with_name("recess_room.toml"))
+START = (2.0, 2.5428, 180.0)          # the top wall on the right; the recess opens 1.0 m before the end
+
+
+def drive_on_run(policy: str | None) -> dict:
+    from wire.inproc import run_inprocess
+    extra = {"drive_on_concave": policy} if policy else {}
+    s = run_inprocess("edge", ROOM, seed=1, until_s=60, start=START, extra=extra)
+    ev = s["events"]
+    return {"locks": [e["side"] for e in ev if e["kind"] == "edge-lock"],
+            "landmarks": [e["type"] for e in ev if e["kind"] == "landmark"],
+            "stuck": [e for e in ev if e["kind"] == "stuck"],
+            "policy": [e for e in ev if e["kind"] == "policy" and e["name"] == "drive_on_concave"],
+            "end": s["trajectory"][-1]}
+
+
+def test_as_printed_a_corner_met_in_the_drive_on_becomes_a_door_and_a_push_into_the_wall():
+    r = drive_on_run(None)
+    assert r["locks"] == ["right"]
+    assert r["landmarks"][:2] == ["concave", "door"]             # the end wall, then a false door
+    assert r["stuck"] and r["stuck"][0]["behaviour"] == "convex_corner_or_door"   # backed into the recess
+    assert r["policy"] == []
+
+
+def test_abandon_ends_the_manoeuvre_at_the_corner_and_follows_on():
+    r = drive_on_run("abandon")
+    assert r["locks"] == ["right"]
+    assert r["landmarks"] == ["concave", "concave"]              # the end wall's two corners, no door
+    assert r["stuck"] == []
+    assert len(r["policy"]) == 1
+    t, x, y = r["end"][:3]
+    assert x < 1.0 and y < 1.0                                   # followed the end wall to its far corner

@@ -29,9 +29,10 @@ carries on its script: the robot, turned along the new wall, reads a wall beside
 a door and backs up `while (distance[side] < 20)` along a wall that never ends, into the wall
 behind (a `stuck` failure; on the generated rooms "door where the room has concave").
   "listing" as printed.
-  "abandon": when a concave corner was turned during the drive-on, that corner is the landmark
-      (Mapping has recorded it and the counters count from it); the manoeuvre ends there with no
-      convex corner or door and no counter reset, and edge following resumes.
+  "abandon": when Detect_Concave_Corner begins a turn during the drive-on (looked at every
+      10 ms), that corner is the landmark (Mapping records it and the counters count from its
+      end); the manoeuvre ends at once with no convex corner or door and no counter reset, so
+      after the turn edge following resumes instead of the rest of the blind drive-on.
 Why not the default: the listing and 4.4.3 describe the drive-on as a fixed distance with no
 exit; a wall ahead inside it is a case neither mentions (the thesis's rooms had none), so the
 fix stays a policy. A {"kind": "policy"} event marks each abandoned manoeuvre.
@@ -66,6 +67,20 @@ def _pivot(bb) -> None:
         OSTimeDlyHMSM(0, 0, 3, 500)
     else:
         OSTimeDlyHMSM(0, 0, PIVOT_90_MS // 1000, PIVOT_90_MS % 1000)
+
+
+def _drive_on(bb) -> bool:
+    """The 9.5 s drive-on; False when the drive_on_concave policy abandons it (module docstring):
+    under "abandon" it is 950 passes of 10 ms, each looking for a concave corner begun."""
+    if bb.params.get("drive_on_concave", "listing") != "abandon":
+        OSTimeDlyHMSM(0, 0, 9, 500)
+        return True
+    turns = bb.concave_turns
+    for _ in range(950):
+        OSTimeDlyHMSM(0, 0, 0, 10)
+        if bb.concave_turns != turns:
+            return False
+    return True
 
 
 def _turn_speeds(left_edge: bool) -> tuple[int, int]:
@@ -111,11 +126,9 @@ def _handle(bb, side: int, left_edge: bool) -> bool:
         Reset_Motor_Counters()
         return True
 
-    turns = bb.concave_turns
     _drive(bb, 3, forward, 3, forward)
     bb.convex_corner_or_door_behaviour_active = 1
-    OSTimeDlyHMSM(0, 0, 9, 500)
-    if bb.concave_turns != turns and bb.params.get("drive_on_concave", "listing") == "abandon":
+    if not _drive_on(bb):
         bb.emit("policy", name="drive_on_concave", value="abandon", side=bb.distance[side])
         bb.convex_corner_or_door_behaviour_active = 0
         return False

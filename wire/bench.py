@@ -155,7 +155,8 @@ def isa_cycles(reads: int = 5000, quanta: int = 400) -> dict:
 
 def sonar_firmware(virtual_s: float = 20.0) -> dict:
     """The sonar board on the AT89C55 core (SONAR=firmware) alone: the App. 3 image firing its
-    nine transducers at echoes of 8-9 ms, bytes and pins dropped; real-time factor of the board."""
+    nine transducers at echoes of 8-9 ms, bytes and pins dropped; real-time factor of the board
+    after its first virtual second (which builds its tables and blocks, timed apart)."""
     from emulators.boards.sonar_firmware import SonarFirmwareBoard
     from wire.sched import MS, S, Scheduler
     sched, frames = Scheduler(), []
@@ -163,11 +164,15 @@ def sonar_firmware(virtual_s: float = 20.0) -> dict:
                                ping=lambda idx: [[8 * MS + 123_457 * i] for i in idx],
                                tx=lambda t, byte, bit: frames.append(byte))
     board.start()
+    wall0 = time.perf_counter()
+    sched.run_until(S)               # the first virtual second builds the core's tables and blocks
+    first_s = time.perf_counter() - wall0
     wall0, cpu0 = time.perf_counter(), time.process_time()
-    sched.run_until(int(virtual_s * S))
+    sched.run_until(int((1 + virtual_s) * S))
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0
     return {"virtual_s": virtual_s, "wall_s": round(wall, 2), "rtf": round(virtual_s / wall, 1),
-            "cpu_rtf": round(virtual_s / cpu, 1), "bytes": len(frames)}
+            "cpu_rtf": round(virtual_s / cpu, 1), "first_second_wall_s": round(first_s, 3),
+            "bytes": len(frames)}
 
 
 def acoustics() -> list[dict]:
@@ -249,7 +254,8 @@ def print_table(r: dict) -> None:
               f"(LocalCluster start {c['cluster_start_s']} s apart)")
     fw = r["sonar_firmware"]
     print(f"sonar board on the 8051 core alone: {fw['virtual_s']:g} virtual s in {fw['wall_s']} s = "
-          f"{fw['rtf']}x real time ({fw['cpu_rtf']}x per CPU second, {fw['bytes']} bytes sent)")
+          f"{fw['rtf']}x real time ({fw['cpu_rtf']}x per CPU second, {fw['bytes']} bytes sent), "
+          f"after a first virtual second of {fw['first_second_wall_s']} s (tables and blocks built)")
     for a in r["acoustics"]:
         print(f"acoustics: {a['walls']} walls {a.get('ms_per_ping')} ms per ping, "
               f"peak {a.get('peak_mb')} MB")

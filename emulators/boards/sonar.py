@@ -63,33 +63,17 @@ other 8051 peripherals, polling-loop latency, P3.1/TXD as a pin (bytes go out th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntEnum, IntFlag
+from enum import IntFlag
 
 import numpy as np
 
+from emulators.chips.mcs51.sfr import Sfr          # the SFRs the firmware touches (spec §3.2)
 from emulators.chips.polaroid6500 import Polaroid6500
 
 WIRE = "sonar-firmware"
 NS_PER_S = 1_000_000_000
 CLOCKS_PER_CYCLE = 12                   # 8051: one machine cycle = 12 oscillator periods
 TIMER_MODULUS = 1 << 16                 # timer 0 in mode 1: 16-bit, wraps 0xFFFF -> 0x0000
-
-
-class Sfr(IntEnum):
-    """The 8051 special function registers the firmware touches (spec §3.2)."""
-    P0 = 0x80
-    PCON = 0x87
-    TCON = 0x88
-    TMOD = 0x89
-    TL0 = 0x8A
-    TL1 = 0x8B
-    TH0 = 0x8C
-    TH1 = 0x8D
-    P1 = 0x90
-    SCON = 0x98
-    SBUF = 0x99
-    P2 = 0xA0
-    P3 = 0xB0
 
 
 SFR_RESET = {Sfr.P0: 0xFF, Sfr.PCON: 0x00, Sfr.TCON: 0x00, Sfr.TMOD: 0x00, Sfr.TL0: 0x00,
@@ -167,6 +151,16 @@ MEASURED_TIMING = FirmwareTiming(startup_cycles=805, group_entry_cycles=50, time
                                  printf_entry_cycles=622)
 
 
+def sonar_section(platform: dict | None) -> tuple[dict, int]:
+    """platform.toml's [sonar] (loaded when not given) and the board's crystal in Hz: the wiring
+    both sonar boards (this model and the AT89C55 core's, sonar_firmware.py) are built from."""
+    if platform is None:
+        from emulators import platform as platform_file
+        platform = platform_file.load()
+    sonar = platform.get("sonar", platform)
+    return sonar, int(sonar.get("crystal_hz", 11_059_200))
+
+
 def distance_in(ticks: int) -> int:
     """`(sensor_echo_time * 13.02) / 1800` in SDCC's 32-bit float, assigned to an unsigned int."""
     return int(np.float32(ticks) * DISTANCE_MUL / DISTANCE_DIV)
@@ -234,11 +228,7 @@ class SonarBoard:
 
     # ---- wiring ------------------------------------------------------------------------------
     def _load_wiring(self, platform: dict | None) -> None:
-        if platform is None:
-            from emulators import platform as platform_file
-            platform = platform_file.load()
-        sonar = platform.get("sonar", platform)
-        self.crystal_hz = int(sonar.get("crystal_hz", 11_059_200))
+        sonar, self.crystal_hz = sonar_section(platform)
         self.transducers = {}                            # (module, group) -> transducer entry
         self.gate_pins = {}                              # net name -> (port, bit)
         indices = set()

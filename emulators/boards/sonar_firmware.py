@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from emulators.boards.sonar import GROUPS, MODULES, PACKET_LEN, _parse_pin
+from emulators.boards.sonar import GROUPS, MODULES, PACKET_LEN, _parse_pin, sonar_section
 from emulators.chips.mcs51 import FAULT, IDLE, LIMIT, NEVER, OUTPUT, AT89C55, load_hex
 from emulators.chips.polaroid6500 import Polaroid6500
 
@@ -71,11 +71,7 @@ class SonarFirmwareBoard:
 
     # ---- wiring (platform.toml [sonar]) --------------------------------------------------------
     def _load_wiring(self, platform: dict | None) -> None:
-        if platform is None:
-            from emulators import platform as platform_file
-            platform = platform_file.load()
-        sonar = platform.get("sonar", platform)
-        self.crystal_hz = int(sonar.get("crystal_hz", 11_059_200))
+        sonar, self.crystal_hz = sonar_section(platform)
         self.gates = {}                                  # (port, bit) -> (module, transducer, net)
         for tr in sonar["transducers"]:
             m, g = int(tr["module"]), int(tr["group"])

@@ -1,6 +1,6 @@
 """Where a run's processes run (AFFINITY): the world and the locomotion board share one CPU.
 
-The two alternate every quantum (README, *Synchronisation*): one always waits for the other, so
+The two alternate every quantum (README, *Architecture*, Synchronisation): one always waits for the other, so
 they never need two CPUs at once. On separate CPUs each hand-over wakes an idle CPU, which on a
 virtual machine costs tens of microseconds of both processes' CPU time, 400 times per virtual
 second; on one CPU it is a plain switch from the process that blocks to the one it woke. The
@@ -16,7 +16,8 @@ from __future__ import annotations
 import os
 
 MODES = ("auto", "off")
-PAIR = ("world", "locomotion-board")
+PAIR = ("world", "locomotion-board")                    # alternate every quantum: one CPU
+AHEAD = ("controller", "sonar-board", "light-board")     # run ahead or on demand: the others
 
 
 def plan(mode: str, cpus: set[int], salt: int) -> dict[str, set[int]]:
@@ -26,8 +27,7 @@ def plan(mode: str, cpus: set[int], salt: int) -> dict[str, set[int]]:
     order = sorted(cpus)
     pair_cpu = order[salt % len(order)]
     rest = set(order) - {pair_cpu}
-    return {"world": {pair_cpu}, "locomotion-board": {pair_cpu},
-            "sonar-board": rest, "light-board": rest, "controller": rest}
+    return {name: ({pair_cpu} if name in PAIR else rest) for name in (*PAIR, *AHEAD)}
 
 
 def allowed_cpus() -> set[int]:

@@ -63,11 +63,10 @@ other 8051 peripherals, polling-loop latency, P3.1/TXD as a pin (bytes go out th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import IntFlag
 
 import numpy as np
 
-from emulators.chips.mcs51.sfr import Sfr          # the SFRs the firmware touches (spec §3.2)
+from emulators.chips.mcs51.sfr import Pcon, Scon, Sfr, Tcon   # the AT89C55's SFR map (spec §3.2)
 from emulators.chips.polaroid6500 import Polaroid6500
 
 WIRE = "sonar-firmware"
@@ -79,32 +78,6 @@ TIMER_MODULUS = 1 << 16                 # timer 0 in mode 1: 16-bit, wraps 0xFFF
 SFR_RESET = {Sfr.P0: 0xFF, Sfr.PCON: 0x00, Sfr.TCON: 0x00, Sfr.TMOD: 0x00, Sfr.TL0: 0x00,
              Sfr.TL1: 0x00, Sfr.TH0: 0x00, Sfr.TH1: 0x00, Sfr.P1: 0xFF, Sfr.SCON: 0x00,
              Sfr.SBUF: 0x00, Sfr.P2: 0xFF, Sfr.P3: 0xFF}
-
-
-class Scon(IntFlag):
-    RI = 0x01
-    TI = 0x02
-    RB8 = 0x04
-    TB8 = 0x08
-    REN = 0x10
-    SM2 = 0x20
-    SM1 = 0x40
-    SM0 = 0x80
-
-
-class Tcon(IntFlag):
-    IT0 = 0x01
-    IE0 = 0x02
-    IT1 = 0x04
-    IE1 = 0x08
-    TR0 = 0x10
-    TF0 = 0x20
-    TR1 = 0x40
-    TF1 = 0x80
-
-
-class Pcon(IntFlag):
-    SMOD = 0x80
 
 
 # ---- the listing's constants (App. 3) ------------------------------------------------------------

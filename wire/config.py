@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+import tomllib
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -184,6 +185,21 @@ def _switch(name: str, text: str) -> bool:
     if text not in ("0", "1", "on", "off", "yes", "no"):
         raise ConfigError(f"{name}={_q(text)}: must be 1 or 0")
     return text in ("1", "on", "yes")
+
+
+def read_toml(path: Path, error: type[Exception] = ConfigError) -> dict:
+    """A TOML file (room, fault, campaign) as a dict, or `error` with one line naming the file:
+    unreadable, not UTF-8, not TOML, nested too deeply."""
+    try:
+        return tomllib.loads(path.read_bytes().decode("utf-8"))
+    except OSError as e:
+        raise error(f"{path}: cannot be read ({e.strerror})") from None
+    except UnicodeDecodeError as e:
+        raise error(f"{path}: not a TOML file (not UTF-8 text: byte {e.start}: {e.reason})") from None
+    except tomllib.TOMLDecodeError as e:
+        raise error(f"{path}: not a TOML file ({e})") from None
+    except RecursionError:
+        raise error(f"{path}: not a TOML file (nested too deeply)") from None
 
 
 def _is_file(path: str) -> bool:

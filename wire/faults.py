@@ -38,13 +38,12 @@ Kinds by wire (rate is per the unit named; kinds without a rate act on every uni
 from __future__ import annotations
 
 import math
-import tomllib
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from wire.config import ConfigError
+from wire.config import ConfigError, read_toml
 from wire.sched import S
 
 if TYPE_CHECKING:
@@ -160,16 +159,7 @@ def fault_path(name_or_path: str | Path) -> Path:
 
 def load_faults(path: str | Path) -> list[Fault]:
     p = fault_path(path)
-    try:
-        doc = tomllib.loads(p.read_bytes().decode("utf-8"))
-    except OSError as e:
-        raise ConfigError(f"{p}: cannot be read ({e.strerror})") from None
-    except UnicodeDecodeError as e:
-        raise ConfigError(f"{p}: not a TOML file (not UTF-8 text: byte {e.start}: {e.reason})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: not a TOML file ({e})") from None
-    except RecursionError:
-        raise ConfigError(f"{p}: not a TOML file (nested too deeply)") from None
+    doc = read_toml(p)
     extra = set(doc) - {"fault"}
     if extra:
         raise ConfigError(f"{p}: unknown table {sorted(extra)[0]!r} (a fault file has [[fault]] tables)")

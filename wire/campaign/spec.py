@@ -28,7 +28,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from wire.config import MISSIONS, UNTIL_MAX_S, UNTIL_MIN_S, ConfigError
+from wire.config import MISSIONS, UNTIL_MAX_S, UNTIL_MIN_S, ConfigError, read_toml
 
 TOP_KEYS = ("name", "description", "runner", "timeout", "out", "limits", "vars", "axes", "params",
             "faults", "run")
@@ -92,15 +92,7 @@ def campaign_path(text: str) -> Path:
 
 def load(text: str, out: str | None = None) -> Campaign:
     path = campaign_path(text)
-    try:
-        doc = tomllib.loads(path.read_bytes().decode("utf-8"))
-    except OSError as e:
-        raise CampaignError(f"{path}: cannot be read ({e.strerror})") from None
-    except UnicodeDecodeError as e:
-        raise CampaignError(f"{path}: not a TOML file (not UTF-8: byte {e.start})") from None
-    except tomllib.TOMLDecodeError as e:
-        raise CampaignError(f"{path}: not a TOML file ({e})") from None
-    return build(doc, path, out)
+    return build(read_toml(path, CampaignError), path, out)
 
 
 def build(doc: dict, path: Path, out: str | None = None) -> Campaign:

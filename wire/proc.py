@@ -101,14 +101,10 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
                 control.progress = progress
         return host, lambda: run_world(host, chans, cfg, progress, control), None
     if name == "sonar-board":
-        from wire.hosts.sonar import SonarHost, SonarLine, run_sonar
+        from wire.hosts.sonar import SonarHost, SonarLine, run_sonar, world_ping
         tick, frames = ch("tick", "world"), ch("frames", "controller")
         sonar_line = SonarLine(fds["line"], fds["line_slave"], fds["mon"], fds["mon_slave"])
-
-        def ping(indices):
-            tick.send(m.PING + bytes(indices))
-            return json.loads(tick.recv()[1:])
-        host = SonarHost(cfg, ping=ping, line_out=sonar_line.write)
+        host = SonarHost(cfg, ping=world_ping(tick), line_out=sonar_line.write)
         return host, lambda: run_sonar(host, tick, frames, progress), None
     if name == "locomotion-board":
         from wire.hosts.locomotion import LocomotionHost, run_locomotion

@@ -57,6 +57,7 @@ class PinLog:
         self.last: list[int] = []
         self.data = array("q")
         self._spill = None                  # (path, file) once spill_to was called
+        self._spilled = 0                   # ints written to the spill file so far
         self.marks_end = False              # True: the host is stepped to the end of every
                                             # quantum, so its time at the end is the run's end
 
@@ -84,7 +85,27 @@ class PinLog:
 
     def _spill_now(self) -> None:
         self.data.tofile(self._spill[1])
+        self._spilled += len(self.data)
         self.data = array("q")
+
+    def mark(self) -> tuple[int, int]:
+        """Where the log stands now, for `rollback`."""
+        return self._spilled, len(self.data)
+
+    def rollback(self, mark: tuple[int, int]) -> None:
+        """Forget every change logged since `mark` (a host that ran past the run's end); the
+        levels of `last` are not restored: nothing is logged after a rollback."""
+        spilled, n = mark
+        if spilled != self._spilled:          # spilled since: take the marked tail back from the file
+            path, fh = self._spill
+            fh.flush()
+            with open(path, "rb") as f:
+                f.seek(spilled * 8)
+                self.data = array("q", f.read(n * 8))
+            fh.truncate(spilled * 8)
+            fh.seek(spilled * 8)
+            self._spilled = spilled
+        del self.data[n:]
 
     def frame(self, net: str, t_start: int, bit_ns: int, byte: int) -> None:
         """An 8N1 UART frame on a line: start bit, D0..D7, stop bit."""

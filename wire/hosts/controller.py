@@ -11,8 +11,9 @@ Because it runs ahead, the controller may have run quanta past the one after whi
 ends the run (a `stuck` robot, world/stuck.py). So it holds each quantum's records (`held`):
 its bus cycles and serial.log input wait, and its events, sonar.csv rows, counts, map and mission
 result are marked at each quantum's start, until the world is known to run that quantum (the
-sonar board's FRAMES for it, or a locomotion-board answer inside it: the world ticks a board only
-for a quantum it keeps). The world's STOP names its last quantum; what the controller made after
+sonar board's FRAMES for the quantum LOOKAHEAD after it: the world ticks the sonar board at most
+that far ahead of one it keeps; or a locomotion-board answer inside it: the world ticks that board only for
+a quantum it keeps). The world's STOP names its last quantum; what the controller made after
 it is dropped (`truncate`), so the five-process traces equal the in-process run's, which never
 runs past it (wire/inproc.py commits each quantum at once).
 """
@@ -30,6 +31,7 @@ from wire.busmaster import BusMaster
 from wire.channel import Channel, ChannelClosed
 from wire.events import EventSink
 from wire.faults import FaultSet
+from wire.hosts.sonar import LOOKAHEAD as SONAR_LOOKAHEAD
 from wire.progress import NoProgress
 from wire.sched import Scheduler
 from wire.trace import BusTrace, SerialLog
@@ -337,7 +339,7 @@ def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> None:
             t_frames, sonar_next, line = m.parse_sonar_frames(frames.recv())
             if t_frames != t1:
                 raise ChannelClosed(f"sonar frames for {t_frames} ns in the quantum ending {t1} ns")
-            host.commit(t_frames)
+            host.commit(t_frames - SONAR_LOOKAHEAD * q)   # ticked so far ahead of one kept
         t = t1
 
 

@@ -1,23 +1,27 @@
 """The sonar board process: the App. 3 firmware (the behavioural model, or with SONAR=firmware the
 compiled listing on the AT89C55 core), three Polaroid 6500s and the UART TX.
 
-The world ticks the board only in quanta where it has an event due. After each, the board writes
-the quantum's bytes to the sonar line pty (and its monitor), sends their frame times to the
-controller and its next event time to the world.
+The world ticks the board only in quanta where it has an event due, up to one quantum ahead of
+its own (wire/hosts/world.py, `SonarTicks`). After each, the board writes the quantum's bytes to
+the sonar line pty (and its monitor), sends their frame times to the controller and its next
+event time to the world. A quantum run beyond the world's last one is dropped from the record.
 """
 from __future__ import annotations
 
+import json
 import os
+from collections import deque
 from pathlib import Path
 
 from wire import messages as m
 from wire.channel import Channel
 from wire.events import EventSink
 from wire.faults import FaultSet
-from wire.hosts.board import ticks
 from wire.progress import NoProgress
 from wire.sched import Scheduler
 from wire.vcd import PinLog
+
+LOOKAHEAD = 1         # quanta the world ticks this board ahead of its own (wire/hosts/world.py)
 
 
 class SonarHost:
@@ -37,6 +41,10 @@ class SonarHost:
         self._line_wired = self.faults.wires("sonar-serial", "board-sonar")
         self._insert = None                # (fault, byte) of an `insert-byte` waiting for an idle slot
         self._t0 = self._t1 = self._line_free = self._bit_ns = 0
+        # (t0, events, counts, pins, stats) before each of the last quanta: the board runs up to
+        # LOOKAHEAD quanta ahead of the world, which may end the run before them
+        self._marks: deque = deque(maxlen=LOOKAHEAD + 1)
+        self._final_stats = None           # the stats as the world's last quantum left them
         on_pin = self.pins.log if self.pins.enabled else None
         if getattr(cfg, "sonar", "model") == "firmware":
             from emulators.boards.sonar_firmware import SonarFirmwareBoard
@@ -49,6 +57,23 @@ class SonarHost:
             self.pins.declare(net, level)
         self.pins.declare("TXD", 1)                    # the line idles at mark
         self.board.start()
+
+    def mark(self, t0: int) -> None:
+        """Before a quantum from t0: where the record stands, in case the world ends before it."""
+        self._marks.append((t0, len(self.events.events), dict(self.events.counts), self.pins.mark(),
+                            self.stats()))
+
+    def drop_after(self, t_stop: int) -> None:
+        """The world's last quantum ended at t_stop: forget the quanta the board ran beyond it
+        (their events, pin changes and counts), so the record is the in-process run's."""
+        later = [mk for mk in self._marks if mk[0] >= t_stop]
+        if not later:
+            return
+        _, n_events, counts, pins, stats = later[0]
+        del self.events.events[n_events:]
+        self.events.counts = counts
+        self.pins.rollback(pins)
+        self._final_stats = stats
 
     def _tx(self, t_start: int, byte: int, bit_ns: int) -> None:
         self.frames.append((t_start, bit_ns, byte))
@@ -120,18 +145,51 @@ class SonarHost:
         return byte
 
     def stats(self) -> dict:
+        if self._final_stats is not None:
+            return self._final_stats
         return {**self.board.stats(), "faults": self.faults.counts()}
 
     def write_files(self, out: Path) -> None:
         pass
 
 
+class WorldStopped(Exception):
+    """The world's STOP came while the board ran a quantum ahead of the world's last one."""
+
+    def __init__(self, t_stop: int):
+        super().__init__(t_stop)
+        self.t_stop = t_stop
+
+
+def world_ping(tick: Channel):
+    """The board's `ping(indices)`: a PING to the world on the tick channel, answered with the
+    echoes (ECHO), or by the world's STOP if it ends the run before the ping's quantum."""
+    def ping(indices):
+        tick.send(m.PING + bytes(indices))
+        msg = tick.recv()
+        if msg[:1] == m.STOP:
+            raise WorldStopped(m.parse_stop(msg)[0])
+        return json.loads(msg[1:])
+    return ping
+
+
 def run_sonar(host: SonarHost, tick: Channel, frames: Channel, progress=NoProgress()) -> None:
     """Answer each TICK: run the quantum, FRAMES to the controller first (it may be waiting for
     them), then DONE with the next event time to the world, until the world says STOP."""
-    for t0, t1, _ in ticks(tick, progress):
+    while True:
+        progress.waiting("world TICK")
+        msg = tick.recv()
+        if msg[:1] == m.STOP:
+            host.drop_after(m.parse_stop(msg)[0])
+            return
+        t0, t1, _ = m.parse_tick(msg)
+        host.mark(t0)
         progress.at(t0, "running")
-        host.run(t0, t1)
+        try:
+            host.run(t0, t1)
+        except WorldStopped as stop:
+            host.drop_after(stop.t_stop)
+            return
         done = host.done()
         frames.send(m.sonar_frames(t1, done))
         tick.send(m.DONE + done[:m.NEXT.size])

@@ -16,6 +16,7 @@ from wire import messages as m
 from wire.channel import Channel, ChannelClosed
 from wire.events import EventSink
 from wire.faults import FaultSet
+from wire.hosts.sonar import LOOKAHEAD
 from wire.progress import NoProgress
 from wire.sched import MS, S
 
@@ -229,14 +230,16 @@ class Pacer:
 
 def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgress(),
               control=None) -> None:
-    """Per quantum: tick the sonar board if it has an event due, step the physics, hand the
-    locomotion board its encoder counts, then answer pings and LDR queries until the board (and the
-    sonar board, when ticked) report DONE. The controller is not ticked: it runs ahead on its own
-    (wire/hosts/controller.py) and its status reaches the world on the locomotion board's DONE.
+    """Per quantum: step the physics, hand the locomotion board its encoder counts, then answer
+    pings and LDR queries until the board (and the sonar board, when it runs this quantum)
+    report DONE. The sonar board is ticked up to one quantum ahead (`SonarTicks`). The
+    controller is not ticked: it runs ahead on its own (wire/hosts/controller.py) and its status
+    reaches the world on the locomotion board's DONE.
     `control` (wire/control.py, with VIEW or PAUSED) gates each quantum: pause, step, SPEED, live
     faults. The console's progress line is the launcher's (wire/console.py)."""
     limit, q = cfg.limit_ns, cfg.quantum_ns
-    loco, sonar = chans["locomotion-board"], chans["sonar-board"]
+    loco = chans["locomotion-board"]
+    sonar = SonarTicks(host, chans["sonar-board"], q, limit)
     by_fd = {ch.fileno(): (name, ch) for name, ch in chans.items() if name != "controller"}
     pacer = control.pacer if control is not None else Pacer(cfg.speed)
     held: list[tuple[int, Channel]] = []          # LDR queries from a quantum the world has not stepped
@@ -248,13 +251,14 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
             control.gate(t)
         pacer.wait(t)
         t1 = t + q
-        pending = {"locomotion-board"}
-        if host.sonar_due(t1):
-            sonar.send(m.tick(t, t1))
-            pending.add("sonar-board")
+        sonar.tick(t1)
         host.step(t, t1)
         loco.send(m.tick(t, t1, host.encoders()))
+        sonar.answer_held(t1)
         held = [(tq, ch) for tq, ch in held if not _answer_ldr(host, ch, tq, t1)]
+        pending = {"locomotion-board"}
+        if sonar.running == t1:
+            pending.add("sonar-board")
         progress.waiting("boards' DONE")
         while pending:
             ready, _, _ = select.select(list(by_fd), [], [])
@@ -263,7 +267,7 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
                 msg = ch.recv()
                 kind = msg[:1]
                 if kind == m.PING:
-                    ch.send(m.ECHO + json.dumps(host.ping(list(msg[1:]))).encode())
+                    sonar.ping(msg, t1)
                 elif kind == m.LDR_QUERY:
                     tq = m.parse_ldr_query(msg)
                     if not _answer_ldr(host, ch, tq, t1):
@@ -276,8 +280,8 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
                     if status and "result" in status:
                         stop = "mission"
                 else:
-                    pending.discard(name)
-                    host.sonar_done(msg[1:])
+                    if sonar.done(msg, t1):
+                        pending.discard(name)
         if stop == "limit" and host.stuck_stop:
             stop = host.stuck_stop                # the mission's own result of this quantum wins
         t = host.virtual_ns = t1
@@ -291,6 +295,61 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
             ch.send(m.stop(t, stop))
         except ChannelClosed:
             pass
+
+
+class SonarTicks:
+    """The sonar board's ticks, up to LOOKAHEAD quanta ahead of the world (README,
+    *Synchronisation*).
+
+    The board needs a quantum only when it has an event due, and the world only to answer its
+    PINGs, which must see the world as it is at the end of the ping's quantum. So the world ticks
+    the board for its next due quantum as soon as that is at most LOOKAHEAD quanta after the
+    world's current one: while the world steps a quantum, the board may already run a later one
+    (its frames reach the controller earlier, so the controller stays off the critical path). A PING of a
+    quantum the world has not stepped is held until it has. The world leaves a quantum only
+    after the board's DONE for it, so every PING is answered in its own quantum, as in process.
+    If the world ends the run first, its STOP names the last quantum and the board drops what it
+    ran beyond it (wire/hosts/sonar.py)."""
+
+    def __init__(self, host: WorldHost, ch: Channel, q: int, limit: int):
+        self.host, self.ch, self.q, self.limit = host, ch, q, limit
+        self.running: int | None = None       # end of the quantum the board runs (DONE not in)
+        self.ran_to = 0                       # end of the last quantum it reported DONE for
+        self.held: bytes | None = None        # its PING of a quantum the world has not stepped
+
+    def tick(self, t1: int) -> None:
+        """The world keeps the quantum ending t1: tick the board for its next due quantum if that
+        begins at most LOOKAHEAD - 1 quanta after t1 (the first quantum, at or after the last it
+        ran, whose end is past the board's next event: the quantum the world would tick it in)."""
+        nxt = self.host.sonar_next
+        if self.running is not None or nxt is None:
+            return
+        a = max(self.ran_to, nxt // self.q * self.q)
+        if a <= t1 + (LOOKAHEAD - 1) * self.q and a < self.limit:
+            self.ch.send(m.tick(a, a + self.q))
+            self.running = a + self.q
+
+    def ping(self, msg: bytes, t1: int) -> None:
+        if self.running == t1:
+            self._answer(msg)
+        else:                                 # a later quantum's: answered once it is stepped
+            self.held = msg
+
+    def answer_held(self, t1: int) -> None:
+        if self.held is not None and self.running == t1:
+            msg, self.held = self.held, None
+            self._answer(msg)
+
+    def _answer(self, msg: bytes) -> None:
+        self.ch.send(m.ECHO + json.dumps(self.host.ping(list(msg[1:]))).encode())
+
+    def done(self, msg: bytes, t1: int) -> bool:
+        """The board's DONE: True if it was for the world's quantum ending t1. The next due
+        quantum may then be ticked at once."""
+        self.host.sonar_done(msg[1:])
+        this, self.ran_to, self.running = self.running == t1, self.running, None
+        self.tick(t1)
+        return this
 
 
 def _answer_ldr(host: WorldHost, ch: Channel, t_query: int, t1: int) -> bool:

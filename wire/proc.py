@@ -15,7 +15,6 @@ import signal
 import sys
 from pathlib import Path
 
-from wire import messages as m
 from wire.channel import Channel, ChannelClosed
 from wire.config import RunConfig
 from wire.progress import NoProgress, Progress

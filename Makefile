@@ -3,6 +3,11 @@ PYTHON ?= python3
 VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
+# Every run starts five interpreters: the project's modules are byte-compiled once here, since an
+# environment with PYTHONDONTWRITEBYTECODE (as this one) would have each process compile them from
+# source at every start (~0.3 CPU s each). Stale files are recompiled when a source changes.
+READY  := $(VENV)/.bytecode
+PY_SOURCES := $(shell find controller emulators wire world -name '*.py' -not -path '*/__pycache__/*')
 
 # make sim forwards the known variables (from the command line or the environment) and every other
 # command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
@@ -22,22 +27,26 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
+$(READY): $(STAMP) $(PY_SOURCES)
+	@$(PY) -m compileall -q controller emulators wire world >/dev/null
+	@touch $(READY)
+
 # make exits 2 for any failing recipe, so the program's own status (0 success or UNTIL reached,
 # 1 mission failure or a process died, 2 bad input) is the last line: "exit status N".
 # Scripts that need it as a status run $(PY) -m wire.sim directly.
-sim: $(STAMP)
+sim: $(READY)
 	@$(PY) -m wire.sim $(SIM_ARGS); status=$$?; echo "exit status $$status"; exit $$status
 
 # RUN=<run directory>: the page over a finished run (URL printed; Ctrl-C ends)
-view: $(STAMP)
+view: $(READY)
 	@test -n '$(RUN)' || { echo "make view: give RUN=<run directory>, e.g. make view RUN=runs/<run>"; exit 2; }
 	@$(PY) -m wire.view $(call shell_quote,$(RUN))
 
-test: $(STAMP)
+test: $(READY)
 	$(PY) -m pytest
 
 # SONAR_PORT=<serial device or pty>, BUS=<bus endpoint socket>: aim the kit at an outside device
-conformance: $(STAMP)
+conformance: $(READY)
 	$(PY) -m pytest tests/conformance $(if $(SONAR_PORT),--sonar-port=$(SONAR_PORT)) $(if $(BUS),--bus=$(BUS))
 
 # The sonar board's firmware (App. 3) for the AT89C55, compiled with SDCC into the committed image.
@@ -50,7 +59,7 @@ $(FIRMWARE).ihx: $(FIRMWARE).c
 	@tmp=$$(mktemp -d) && cp $< $$tmp/sonar.c && (cd $$tmp && sdcc $(SDCC_FLAGS) sonar.c) && cp $$tmp/sonar.ihx $@ && rm -rf $$tmp
 	@echo "make firmware: $@ (SDCC $$(sdcc --version | sed -n 's/.* \([0-9]*\.[0-9]*\.[0-9]*\) .*/\1/p'))"
 
-bench: $(STAMP)
+bench: $(READY)
 	$(PY) -m wire.bench
 
 clean:
@@ -58,7 +67,7 @@ clean:
 
 # CAMPAIGN=<file or shipped name> (wire/campaigns/); DASK_SCHEDULER=tcp://host:port uses a running
 # cluster instead of a LocalCluster; WORKERS=n sizes the LocalCluster (default: the cores)
-campaign: $(STAMP)
+campaign: $(READY)
 	@test -n "$(CAMPAIGN)" || { echo "make campaign: CAMPAIGN=<campaign file> is required (e.g. CAMPAIGN=fig81-line-noise-slip)" >&2; exit 2; }
 	$(PY) -m wire.campaign $(call shell_quote,$(CAMPAIGN)) $(if $(WORKERS),--workers $(call shell_quote,$(WORKERS)))
 

@@ -241,6 +241,8 @@ class Launcher:
                     failure = stuck
                     print(f"sim: {stuck}", file=sys.stderr)
                     self.terminate_all()
+                if len(self.exit_order) == len(self.procs):
+                    break                        # all reaped: no wait for the next second
                 ready, _, _ = select.select([*exits, wake_r], [], [], 0.1 if lost else 1.0)
                 for fd in ready:
                     if fd == wake_r:

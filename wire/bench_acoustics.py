@@ -1,4 +1,4 @@
-"""Acoustics cost per ping against the number of wall faces (issue 11): `python -m wire.bench_acoustics`.
+"""Acoustics cost per ping against the number of wall faces (issue 11): `python -m wire.bench_acoustics [--model c numpy]`.
 
 A generated room of n wall faces: a hall with a closed outer wall (4 faces) and box obstacles
 (4 faces each) on a 2 m grid, free-standing partitions for the remainder, and two circular
@@ -95,14 +95,22 @@ def random_pings(room, count: int, seed: int = 1) -> list[list[tuple[int, float,
 
 
 def acoustics_cost(n_walls: int, pings: int = 60, repeats: int = 3, reference: bool = False,
-                   kind: str = "hall") -> dict:
+                   kind: str = "hall", model: str = "c") -> dict:
     """ms per ping (min over `repeats` runs of the same `pings` poses) and peak traced memory (MB)
-    of the acoustics model in a generated room of n_walls faces."""
+    of the acoustics model in a generated room of n_walls faces. model: "c" the world's (the C
+    kernel, or numpy's SonarAcoustics without one), "numpy" SonarAcoustics; reference=True
+    ReferenceAcoustics."""
+    from world import sonar_c
     from world.sonar import ReferenceAcoustics, SonarAcoustics
     from world.world import make_config
     room = load_text(hall_toml(n_walls) if kind == "hall" else dense_toml(n_walls))
     cfg = make_config(None)
-    model = ReferenceAcoustics if reference else SonarAcoustics
+    if reference:
+        name, model = "reference", ReferenceAcoustics
+    elif model == "c" and sonar_c.load() is not None:
+        name, model = "c", sonar_c.CompiledAcoustics
+    else:
+        name, model = "numpy", SonarAcoustics
     stream = random_pings(room, pings)
     best = math.inf
     for _ in range(repeats):
@@ -117,7 +125,7 @@ def acoustics_cost(n_walls: int, pings: int = 60, repeats: int = 3, reference: b
         ac.echoes(sensors)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
-    return {"walls": len(room.segments()), "room": kind, "model": "reference" if reference else "fast",
+    return {"walls": len(room.segments()), "room": kind, "model": name,
             "ms_per_ping": round(1e3 * best / pings, 3), "peak_mb": round(peak / 2 ** 20, 2)}
 
 
@@ -128,11 +136,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--reference", action="store_true", help="also measure the reference model")
     ap.add_argument("--room", choices=("hall", "dense"), default="hall")
+    ap.add_argument("--model", nargs="*", choices=("c", "numpy"), default=["c"],
+                    help="the C kernel (the world's), numpy's SonarAcoustics, or both")
     args = ap.parse_args(argv)
     print(f"{'walls':>6} {'room':>6} {'model':>9} {'ms/ping':>9} {'peak MB':>8}")
     for n in args.walls:
-        for ref in ((False, True) if args.reference else (False,)):
-            r = acoustics_cost(n, args.pings, args.repeats, reference=ref, kind=args.room)
+        runs = [(False, m) for m in args.model] + ([(True, "numpy")] if args.reference else [])
+        for ref, model in runs:
+            r = acoustics_cost(n, args.pings, args.repeats, reference=ref, kind=args.room, model=model)
             print(f"{r['walls']:>6} {r['room']:>6} {r['model']:>9} {r['ms_per_ping']:>9.3f} {r['peak_mb']:>8.2f}")
             sys.stdout.flush()
     return 0

@@ -13,7 +13,10 @@ Two physics paths, `World(..., physics=...)`, giving bit-identical results (test
                     asked for them); the pose read without building Vec2ds
   "reference"       `Robot.pre_step`, `Space.step`, `Robot.post_step`: pymunk's public API only
 "fast" falls back to "reference" where pymunk's internals it needs are missing (`World.physics`
-says which path runs). Torches are looked at after every step, but `LightField.torch_on` runs only
+says which path runs). Two acoustics paths, `World(..., acoustics=...)`, the same echoes and noise
+draws (tests/test_acoustics_compiled.py): "c" (default) the ping in C (world/sonar_c.py; numpy's
+`SonarAcoustics` when no compiler or cffi is there, with one line on stderr), "numpy"
+`SonarAcoustics`. Torches are looked at after every step, but `LightField.torch_on` runs only
 once the time has reached a window's start or end (`LightField.torch_edges`).
 
 Inputs: PWM duty (0..100) and SIGN per motor, as the HCTL-1100s drive them (SIGN 0 = forward).
@@ -43,11 +46,13 @@ except (ImportError, AttributeError):
 from world import light as light_mod
 from world import robot as robot_mod
 from world import sonar as sonar_mod
+from world import sonar_c
 
 DEFAULTS = {"physics_dt_ns": 1_000_000, "collision_debounce_ns": 100_000_000}
 ALL_DEFAULTS = {**robot_mod.DEFAULTS, **sonar_mod.DEFAULTS, **light_mod.DEFAULTS, **DEFAULTS}
 STATIC_COLLISION_TYPE = 2
 PHYSICS_PATHS = ("fast", "reference")
+ACOUSTICS_PATHS = ("c", "numpy")
 
 
 def make_config(config: dict | None) -> dict:
@@ -62,11 +67,14 @@ def make_config(config: dict | None) -> dict:
 
 class World:
     def __init__(self, room, *, seed: int, start: tuple[float, float, float] | None = None,
-                 sensor7_deg: int = 300, config: dict | None = None, physics: str = "fast"):
+                 sensor7_deg: int = 300, config: dict | None = None, physics: str = "fast",
+                 acoustics: str = "c"):
         if sensor7_deg not in (300, 315):
             raise ValueError(f"sensor7_deg must be 300 or 315, got {sensor7_deg!r}")
         if physics not in PHYSICS_PATHS:
             raise ValueError(f"physics must be one of {PHYSICS_PATHS}, got {physics!r}")
+        if acoustics not in ACOUSTICS_PATHS:
+            raise ValueError(f"acoustics must be one of {ACOUSTICS_PATHS}, got {acoustics!r}")
         self.room = room
         self.seed = seed
         self.sensor7_deg = sensor7_deg
@@ -84,7 +92,7 @@ class World:
                                 begin=self._on_begin, separate=self._on_separate)
         self.mounts = robot_mod.sensor_mounts(sensor7_deg, self.cfg["body_radius_m"],
                                               self.cfg["front_sensor_offset_m"])
-        self.acoustics = sonar_mod.SonarAcoustics(room, self.cfg, seed)
+        self.acoustics = sonar_c.make_acoustics(room, self.cfg, seed, kernel=acoustics)
         self.light = light_mod.LightField(room, self.cfg)
         self._now = 0
         self._phys_ns = 0

@@ -1,0 +1,270 @@
+"""The sonar ping in C: `CompiledAcoustics`, the same echoes as `SonarAcoustics` at a fraction of the cost.
+
+world/sonar_kernel.c evaluates every path kind one candidate at a time, in the reference's order
+and with its expressions (see the top of that file for why the floats are the same); the noise
+draws stay with numpy's per-transducer generators, made here in the reference's order and shape.
+The kernel is compiled with cffi on first use into build/ under the repository (named by a hash
+of its source, the flags and the Python), and checked against numpy when it loads: if cffi or a
+C compiler is missing, or a check fails, `load()` returns None with one line on stderr and the
+world uses `SonarAcoustics` (numpy). tests/test_acoustics_compiled.py drives both on the same pings.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.machinery
+import importlib.util
+import math
+import os
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from world import sonar
+
+SOURCE = Path(__file__).with_name("sonar_kernel.c")
+CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99", "-D_DEFAULT_SOURCE"]
+BUILD_DIR = Path(__file__).resolve().parents[1] / "build"
+
+CDEF = """
+typedef struct {
+    int nw, nv, nc;
+    const double *a, *b, *e, *n, *refl, *lo, *hi, *len2;
+    const uint8_t *rough;
+    int any_rough;
+    const double *verts;
+    const double *cc, *cr, *crefl;
+    int ntheta;
+    const double *theta, *pat, *pat_sup;
+    int nrays;
+    const double *rays;
+    int nrho;
+    const double *rho;
+    int nm;
+    const double *m_logr, *m_db;
+    int nneed;
+    const double *need_tab;
+    double need_inv_step;
+    const double *edge_tab;
+    const double *cyl_tab;
+    double edge_db, diffuse_db, floor_db, height;
+    int has_floor;
+    double five_sigma, sigma, mult_db, mult_range, rsig, rfrac, c, carrier;
+} sk_model;
+typedef struct sk_work sk_work;
+int sk_set_loop(int which, void *ufunc, const char *name, int nin);
+sk_work *sk_work_new(void);
+void sk_work_free(sk_work *w);
+int sk_ping(const sk_model *m, sk_work *w, const double *sensors, int n, int *counts);
+int sk_detect(const sk_model *m, sk_work *w, int n, int s, const double *noise, int64_t *out);
+double sk_pattern(const sk_model *m, double px, double py, double fx, double fy, double tx, double ty);
+double sk_threshold(const sk_model *m, double r);
+double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step);
+double sk_call(int which, double x, double x2);
+double sk_dot(double ax, double ay, double bx, double by);
+double sk_matvec(int rows, double ax, double ay, double bx, double by);
+"""
+# the kernel's slots for numpy's loops (enum in sonar_kernel.c)
+UFUNCS = [("arccos", 1), ("degrees", 1), ("log10", 1), ("exp", 1), ("arctan2", 2), ("cos", 1), ("sin", 1)]
+
+_loaded: list = []            # [module] once built and checked, [None] once refused
+
+
+def _module_name() -> str:
+    h = hashlib.sha256()
+    for part in (SOURCE.read_bytes(), CDEF.encode(), " ".join(CFLAGS).encode(), sys.version.encode(),
+                 (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), np.__version__.encode()):
+        h.update(part)
+        h.update(b"\0")
+    return "_sonar_kernel_" + h.hexdigest()[:16]
+
+
+def _build(name: str) -> Path:
+    """Compile the kernel into BUILD_DIR (atomically: concurrent first uses race harmlessly)."""
+    import cffi
+    ffi = cffi.FFI()
+    ffi.cdef(CDEF)
+    ffi.set_source(name, SOURCE.read_text(), extra_compile_args=CFLAGS, libraries=["m"])
+    BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=BUILD_DIR, prefix=".sonar-build-") as tmp:
+        import contextlib
+        import io
+        with contextlib.redirect_stdout(io.StringIO()):
+            so = Path(ffi.compile(tmpdir=tmp, verbose=False))
+        target = BUILD_DIR / so.name
+        os.replace(so, target)
+    for old in BUILD_DIR.glob("_sonar_kernel_*"):       # earlier versions of the kernel
+        if old != target:
+            old.unlink(missing_ok=True)
+    return target
+
+
+def _import(name: str, path: Path):
+    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
+    mod = importlib.util.module_from_spec(spec)
+    loader.exec_module(mod)
+    return mod
+
+
+def load():
+    """The compiled kernel module (ffi, lib), or None (one line on stderr says why)."""
+    if _loaded:
+        return _loaded[0]
+    mod, why = None, None
+    try:
+        name = _module_name()
+        suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
+        path = BUILD_DIR / (name + suffix)
+        if not path.exists():
+            path = _build(name)
+        mod = _import(name, path)
+        why = _bind_and_check(mod)
+    except ImportError as exc:
+        why = f"cffi is not installed ({exc})"
+    except Exception as exc:                       # no compiler, a failed build: numpy still works
+        why = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
+    if why:
+        print(f"world: sonar acoustics on numpy (the C kernel is unavailable: {why})", file=sys.stderr)
+        mod = None
+    _loaded.append(mod)
+    return mod
+
+
+def _bind_and_check(mod) -> str | None:
+    """Point the kernel at numpy's own float64 loops and check its primitives against numpy."""
+    ffi, lib = mod.ffi, mod.lib
+    for i, (uname, nin) in enumerate(UFUNCS):
+        if not lib.sk_set_loop(i, ffi.cast("void *", id(getattr(np, uname))), uname.encode(), nin):
+            return f"no float64 loop found in numpy.{uname}"
+    rng = np.random.default_rng(11)
+    x = np.concatenate([rng.uniform(-1.0, 1.0, 200), [-1.0, 1.0, 0.0, 0.5]])
+    pos = np.concatenate([np.exp(rng.uniform(-12, 4, 200)), [1e-6, 0.3, 1.0]])
+    ang = rng.uniform(-7, 7, 200)
+    checks = [(0, np.arccos, x), (1, np.degrees, x * 3.2), (2, np.log10, pos), (3, np.exp, -pos),
+              (5, np.cos, ang), (6, np.sin, ang)]
+    for which, uf, xs in checks:
+        want = uf(xs)
+        if any(lib.sk_call(which, float(v), 0.0) != w for v, w in zip(xs.tolist(), want.tolist())):
+            return f"numpy.{uf.__name__} through its loop differs from numpy"
+    y = rng.uniform(-2, 2, 200)
+    if any(lib.sk_call(4, a, b) != w for a, b, w in zip(y.tolist(), x[:200].tolist(), np.arctan2(y, x[:200]).tolist())):
+        return "numpy.arctan2 through its loop differs from numpy"
+    v = rng.uniform(-5, 5, (60, 2))
+    d = rng.uniform(-1, 1, 2)
+    if any(lib.sk_dot(p[0], p[1], d[0], d[1]) != float(p @ d) for p in v):
+        return "a 2-vector dot product does not round as numpy's does"
+    for rows in (1, 2, 3, 7):
+        got = [lib.sk_matvec(rows, p[0], p[1], d[0], d[1]) for p in v[:rows]]
+        if got != (v[:rows] @ d).tolist():
+            return "a (rows, 2) @ 2 product does not round as numpy's does"
+    xp, fp = np.linspace(0.0, 180.0, 3601), np.cumsum(rng.uniform(-1, 1, 3601))
+    probe = np.concatenate([rng.uniform(-1, 181, 300), xp[::97], [180.0, 0.0]])
+    want = np.interp(probe, xp, fp)
+    xp_c, fp_c = ffi.from_buffer("double[]", xp), ffi.from_buffer("double[]", fp)
+    for inv in (0.0, 20.0):
+        if any(lib.sk_interp(p, xp_c, fp_c, len(xp), inv) != w for p, w in zip(probe.tolist(), want.tolist())):
+            return "np.interp's arithmetic is not reproduced"
+    return None
+
+
+class CompiledAcoustics(sonar.SonarAcoustics):
+    """`SonarAcoustics` whose ping runs in world/sonar_kernel.c (the same echoes and noise draws)."""
+
+    def __init__(self, room, cfg: dict, seed: int, module=None):
+        super().__init__(room, cfg, seed)
+        mod = module or load()
+        if mod is None:
+            raise RuntimeError("the sonar C kernel is unavailable")
+        self._ffi, self._lib = mod.ffi, mod.lib
+        self._keep = []                                 # arrays the model points into
+        self._m = self._model()
+        self._w = self._ffi.gc(self._lib.sk_work_new(), self._lib.sk_work_free)
+        if self._w == self._ffi.NULL:
+            raise MemoryError("sonar kernel workspace")
+        self._sens = np.zeros((16, 4))
+        self._counts = self._ffi.new("int[16]")
+        self._out = np.zeros(64, dtype=np.int64)
+
+    def _arr(self, x, dtype=float):
+        a = np.ascontiguousarray(x, dtype=dtype)
+        if a.size == 0:
+            a = np.zeros(1, dtype=dtype)
+        self._keep.append(a)
+        return self._ffi.cast("const uint8_t *" if dtype == np.uint8 else "const double *",
+                              self._ffi.from_buffer(a))
+
+    def _model(self):
+        room, cfg = self._room, self.cfg
+        m = self._ffi.new("sk_model *")
+        m.nw, m.nv, m.nc = len(room["a"]), len(room["verts"]), len(self.cr)
+        for name in ("a", "b", "e", "n", "refl", "_lo", "_hi", "_len2", "verts"):
+            setattr(m, name.lstrip("_"), self._arr(room[name]))
+        m.rough = self._arr(room["rough"], np.uint8)
+        m.any_rough = int(bool(room["rough"].any()))
+        m.cc, m.cr, m.crefl = self._arr(self.cc), self._arr(self.cr), self._arr(self.crefl)
+        m.ntheta = len(self._theta)
+        m.theta, m.pat, m.pat_sup = self._arr(self._theta), self._arr(self._pat), self._arr(self._pat_sup)
+        m.nrays, m.rays = len(self._rays), self._arr(self._rays)
+        m.nrho, m.rho = len(self._floor_rho), self._arr(self._floor_rho)
+        m.nm, m.m_logr, m.m_db = len(sonar._M_RANGE), self._arr(np.log10(sonar._M_RANGE)), self._arr(sonar._M_DB)
+        m.nneed, m.need_tab = len(self._need_tab), self._arr(self._need_tab)
+        m.need_inv_step = 1.0 / sonar.NEED_STEP_M
+        # bounds by grid point: a term that falls with the half length, at the grid point below
+        half = np.arange(len(self._need_tab)) * sonar.NEED_STEP_M
+        m.edge_tab = self._arr(2 * self._pat_sup[0] + cfg["sonar_edge_db"]
+                               - 20.0 * np.log10(np.maximum(half, 0.1) / 0.3))
+        rad = self.cr[:, None]
+        m.cyl_tab = self._arr(10.0 * np.log10(rad / (rad + half[None, :])))
+        m.edge_db, m.diffuse_db = cfg["sonar_edge_db"], cfg["sonar_diffuse_db"]
+        m.has_floor = int(cfg["sonar_floor_db"] is not None)
+        m.floor_db = cfg["sonar_floor_db"] if m.has_floor else 0.0
+        m.height = cfg["sonar_height_m"]
+        m.five_sigma = 5 * cfg["sonar_amp_sigma_db"]
+        m.sigma = cfg["sonar_amp_sigma_db"]
+        m.mult_db, m.mult_range = cfg["sonar_multiple_db"], cfg["sonar_multiple_range_m"]
+        m.rsig, m.rfrac = cfg["sonar_range_sigma_m"], cfg["sonar_range_sigma_frac"]
+        m.c, m.carrier = self.c, sonar.CARRIER_S
+        return m
+
+    def echoes(self, sensors: list[tuple[int, float, float, float]]) -> list[list[int]]:
+        """As `ReferenceAcoustics.echoes`: echo delays (ns) per receiver."""
+        n = len(sensors)
+        if n == 0:
+            return []
+        if n > 16:
+            return super().echoes(sensors)
+        sens = self._sens
+        for i, s in enumerate(sensors):
+            sens[i, 0], sens[i, 1] = s[1], s[2]
+            sens[i, 2], sens[i, 3] = math.cos(s[3]), math.sin(s[3])
+        ffi, lib = self._ffi, self._lib
+        if not lib.sk_ping(self._m, self._w, ffi.cast("const double *", ffi.from_buffer(sens)), n, self._counts):
+            raise MemoryError("sonar kernel: out of memory")
+        out = []
+        for s in range(n):
+            cnt = self._counts[s]
+            noise = self.rngs[sensors[s][0]].standard_normal((2, cnt))
+            if len(self._out) < cnt + 1:
+                self._out = np.zeros(2 * cnt + 1, dtype=np.int64)
+            k = lib.sk_detect(self._m, self._w, n, s, ffi.cast("const double *", ffi.from_buffer(noise)),
+                              ffi.cast("int64_t *", ffi.from_buffer(self._out)))
+            if k < 0:
+                raise MemoryError("sonar kernel: out of memory")
+            out.append(self._out[:k].tolist())
+        return out
+
+
+def make_acoustics(room, cfg: dict, seed: int, kernel: str = "c"):
+    """The world's acoustics: the C kernel when it is there (kernel="c"), else SonarAcoustics."""
+    if kernel == "c" and load() is not None:
+        return CompiledAcoustics(room, cfg, seed)
+    return sonar.SonarAcoustics(room, cfg, seed)
+
+
+if __name__ == "__main__":           # `python -m world.sonar_c`: build now (make .venv/.installed)
+    kernel = load()
+    if kernel is not None:
+        print(f"world: sonar C kernel {Path(kernel.__file__).relative_to(BUILD_DIR.parent)}")

@@ -38,6 +38,8 @@ typedef struct {
     const double *cc, *cr, *crefl;
     int ntheta;
     const double *theta, *pat, *pat_sup;
+    const double *pat_slope;
+    double theta_inv_step;
     int nrays;
     const double *rays;
     int nrho;
@@ -46,7 +48,7 @@ typedef struct {
     const double *m_logr, *m_db;
     int nneed;
     const double *need_tab;
-    double need_inv_step;
+    double need_inv_step, cull_db;
     const double *edge_tab;
     const double *cyl_tab;
     double edge_db, diffuse_db, floor_db, height;
@@ -61,7 +63,7 @@ int sk_ping(const sk_model *m, sk_work *w, const double *sensors, int n, int *co
 int sk_detect(const sk_model *m, sk_work *w, int n, int s, const double *noise, int64_t *out);
 double sk_pattern(const sk_model *m, double px, double py, double fx, double fy, double tx, double ty);
 double sk_threshold(const sk_model *m, double r);
-double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step);
+double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step, const double *slopes);
 double sk_call(int which, double x, double x2);
 double sk_dot(double ax, double ay, double bx, double by);
 double sk_matvec(int rows, double ax, double ay, double bx, double by);
@@ -164,8 +166,10 @@ def _bind_and_check(mod) -> str | None:
     probe = np.concatenate([rng.uniform(-1, 181, 300), xp[::97], [180.0, 0.0]])
     want = np.interp(probe, xp, fp)
     xp_c, fp_c = ffi.from_buffer("double[]", xp), ffi.from_buffer("double[]", fp)
-    for inv in (0.0, 20.0):
-        if any(lib.sk_interp(p, xp_c, fp_c, len(xp), inv) != w for p, w in zip(probe.tolist(), want.tolist())):
+    slopes = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])
+    sl_c = ffi.from_buffer("double[]", slopes)
+    for inv, sl in ((0.0, ffi.NULL), (20.0, sl_c)):
+        if any(lib.sk_interp(p, xp_c, fp_c, len(xp), inv, sl) != w for p, w in zip(probe.tolist(), want.tolist())):
             return "np.interp's arithmetic is not reproduced"
     return None
 
@@ -207,11 +211,15 @@ class CompiledAcoustics(sonar.SonarAcoustics):
         m.cc, m.cr, m.crefl = self._arr(self.cc), self._arr(self.cr), self._arr(self.crefl)
         m.ntheta = len(self._theta)
         m.theta, m.pat, m.pat_sup = self._arr(self._theta), self._arr(self._pat), self._arr(self._pat_sup)
+        th, pat = self._theta, self._pat
+        m.pat_slope = self._arr((pat[1:] - pat[:-1]) / (th[1:] - th[:-1]))    # as np.interp forms them
+        m.theta_inv_step = (len(th) - 1) / (th[-1] - th[0])                  # a first guess only
         m.nrays, m.rays = len(self._rays), self._arr(self._rays)
         m.nrho, m.rho = len(self._floor_rho), self._arr(self._floor_rho)
         m.nm, m.m_logr, m.m_db = len(sonar._M_RANGE), self._arr(np.log10(sonar._M_RANGE)), self._arr(sonar._M_DB)
         m.nneed, m.need_tab = len(self._need_tab), self._arr(self._need_tab)
         m.need_inv_step = 1.0 / sonar.NEED_STEP_M
+        m.cull_db = sonar.CULL_DB              # _need_tab = M - (5 sigma + 1 dB + CULL_DB)
         # bounds by grid point: a term that falls with the half length, at the grid point below
         half = np.arange(len(self._need_tab)) * sonar.NEED_STEP_M
         m.edge_tab = self._arr(2 * self._pat_sup[0] + cfg["sonar_edge_db"]

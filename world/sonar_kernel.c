@@ -96,6 +96,8 @@ typedef struct {
     const double *cc, *cr, *crefl;                         /* circles */
     int ntheta;
     const double *theta, *pat, *pat_sup;                   /* the pattern table */
+    const double *pat_slope;
+    double theta_inv_step;
     int nrays;
     const double *rays;
     int nrho;
@@ -104,7 +106,7 @@ typedef struct {
     const double *m_logr, *m_db;                           /* M(r) table: log10 r, dB */
     int nneed;
     const double *need_tab;
-    double need_inv_step;
+    double need_inv_step, cull_db;
     const double *edge_tab;        /* (nneed,): the edge level bound at each grid half length */
     const double *cyl_tab;         /* (nc, nneed): 10 log10(r / (r + half)) at each grid half length */
     double edge_db, diffuse_db, floor_db, height;
@@ -159,8 +161,10 @@ static inline double npclip(double x, double lo, double hi) { return npmin(npmax
 static inline double norm2(double x, double y) { return sqrt(x * x + y * y); }
 
 /* np.interp over an increasing table; inv_step > 0: a first guess of the interval for a table of
-   about equal steps (then found exactly: the j with xp[j] <= x < xp[j + 1], as numpy's search) */
-static double interp_g(double x, const double *xp, const double *fp, int n, double inv_step)
+   about equal steps (then found exactly: the j with xp[j] <= x < xp[j + 1], as numpy's search);
+   slopes: the table's (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]), as numpy forms them, or NULL */
+static double interp_g(double x, const double *xp, const double *fp, int n, double inv_step,
+                       const double *slopes)
 {
     if (x != x)
         return x;
@@ -191,7 +195,7 @@ static double interp_g(double x, const double *xp, const double *fp, int n, doub
     }
     if (xp[j] == x)
         return fp[j];
-    double slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
+    double slope = slopes ? slopes[j] : (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
     double r = slope * (x - xp[j]) + fp[j];
     if (r != r) {
         r = slope * (x - xp[j + 1]) + fp[j + 1];
@@ -201,12 +205,12 @@ static double interp_g(double x, const double *xp, const double *fp, int n, doub
     return r;
 }
 
-static double interp(double x, const double *xp, const double *fp, int n) { return interp_g(x, xp, fp, n, 0.0); }
+static double interp(double x, const double *xp, const double *fp, int n) { return interp_g(x, xp, fp, n, 0.0, NULL); }
 
 /* the pattern table (theta in equal steps) */
 static inline double pattern_at(const sk_model *m, double deg)
 {
-    return interp_g(deg, m->theta, m->pat, m->ntheta, (m->ntheta - 1) / (m->theta[m->ntheta - 1] - m->theta[0]));
+    return interp_g(deg, m->theta, m->pat, m->ntheta, m->theta_inv_step, m->pat_slope);
 }
 
 /* ReferenceAcoustics.pattern */
@@ -225,8 +229,15 @@ static double threshold(const sk_model *m, double r)
     return r > MAX_RANGE_M ? 1e3 : v;
 }
 
+static inline int need_i(const sk_model *m, double r);
+
+/* ReferenceAcoustics._audible. A level at or below the level-bound table (M at the grid point
+   below, less the keep test's 5 sigma + 1 dB: M rises with r) cannot pass: 1e-9 dB of margin
+   against rounding, where M over the gap of >= 1e-9 m to the grid point rises by more. */
 static int audible(const sk_model *m, double path, double level)
 {
+    if (level <= m->need_tab[need_i(m, path / 2)] + m->cull_db - 1e-9)
+        return 0;
     return level > threshold(m, path / 2) - m->five_sigma - 1.0;
 }
 
@@ -1066,7 +1077,10 @@ double sk_pattern(const sk_model *m, double px, double py, double fx, double fy,
     return pattern(m, px, py, fx, fy, tx, ty);
 }
 double sk_threshold(const sk_model *m, double r) { return threshold(m, r); }
-double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step) { return interp_g(x, xp, fp, n, inv_step); }
+double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step, const double *slopes)
+{
+    return interp_g(x, xp, fp, n, inv_step, slopes);
+}
 double sk_call(int which, double x, double x2) { return which == F_ATAN2 ? f2(which, x, x2) : f1(which, x); }
 double sk_dot(double ax, double ay, double bx, double by) { return fma(ay, by, ax * bx); }
 double sk_matvec(int rows, double ax, double ay, double bx, double by)

@@ -34,6 +34,12 @@ def kernel():
     return mod
 
 
+def test_the_kernels_transcendentals_and_dot_products_are_numpys(kernel):
+    """arccos, degrees, log10, exp, arctan2, cos, sin through numpy's loops, the BLAS-rounded dot
+    products and np.interp's arithmetic, on many more inputs than the check at load time."""
+    assert sonar_c.check(kernel, np.random.default_rng(2), 20000) is None
+
+
 def compare(kernel, room, pings, seed: int = 1, config: dict | None = None) -> int:
     cfg = make_config(config)
     ref, fast = SonarAcoustics(room, cfg, seed), sonar_c.CompiledAcoustics(room, cfg, seed, module=kernel)

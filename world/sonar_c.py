@@ -10,14 +10,13 @@ world uses `SonarAcoustics` (numpy). tests/test_acoustics_compiled.py drives bot
 """
 from __future__ import annotations
 
-import hashlib
 import importlib.machinery
 import importlib.util
 import math
 import os
 import sys
 import sysconfig
-import tempfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -75,24 +74,24 @@ _loaded: list = []            # [module] once built and checked, [None] once ref
 
 
 def _module_name() -> str:
-    h = hashlib.sha256()
-    for part in (SOURCE.read_bytes(), CDEF.encode(), " ".join(CFLAGS).encode(), sys.version.encode(),
-                 (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), np.__version__.encode()):
-        h.update(part)
-        h.update(b"\0")
-    return "_sonar_kernel_" + h.hexdigest()[:16]
+    """Named by its inputs (CRC-32 and Adler-32 of them: hashlib would load OpenSSL at start-up)."""
+    data = b"\0".join((SOURCE.read_bytes(), CDEF.encode(), " ".join(CFLAGS).encode(), sys.version.encode(),
+                       (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), np.__version__.encode()))
+    return f"_sonar_kernel_{zlib.crc32(data):08x}{zlib.adler32(data):08x}"
 
 
 def _build(name: str) -> Path:
     """Compile the kernel into BUILD_DIR (atomically: concurrent first uses race harmlessly)."""
+    import contextlib
+    import io
+    import tempfile
+
     import cffi
     ffi = cffi.FFI()
     ffi.cdef(CDEF)
     ffi.set_source(name, SOURCE.read_text(), extra_compile_args=CFLAGS, libraries=["m"])
     BUILD_DIR.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=BUILD_DIR, prefix=".sonar-build-") as tmp:
-        import contextlib
-        import io
         with contextlib.redirect_stdout(io.StringIO()):
             so = Path(ffi.compile(tmpdir=tmp, verbose=False))
         target = BUILD_DIR / so.name
@@ -141,29 +140,34 @@ def _bind_and_check(mod) -> str | None:
     for i, (uname, nin) in enumerate(UFUNCS):
         if not lib.sk_set_loop(i, ffi.cast("void *", id(getattr(np, uname))), uname.encode(), nin):
             return f"no float64 loop found in numpy.{uname}"
-    rng = np.random.default_rng(11)
-    x = np.concatenate([rng.uniform(-1.0, 1.0, 200), [-1.0, 1.0, 0.0, 0.5]])
-    pos = np.concatenate([np.exp(rng.uniform(-12, 4, 200)), [1e-6, 0.3, 1.0]])
-    ang = rng.uniform(-7, 7, 200)
+    return check(mod, np.random.default_rng(11), 100)
+
+
+def check(mod, rng, n: int) -> str | None:
+    """What differs between the kernel's primitives and numpy's on n random inputs each, or None."""
+    ffi, lib = mod.ffi, mod.lib
+    x = np.concatenate([rng.uniform(-1.0, 1.0, n), [-1.0, 1.0, 0.0, 0.5]])
+    pos = np.concatenate([np.exp(rng.uniform(-12, 4, n)), [1e-6, 0.3, 1.0]])
+    ang = rng.uniform(-7, 7, n)
     checks = [(0, np.arccos, x), (1, np.degrees, x * 3.2), (2, np.log10, pos), (3, np.exp, -pos),
               (5, np.cos, ang), (6, np.sin, ang)]
     for which, uf, xs in checks:
         want = uf(xs)
         if any(lib.sk_call(which, float(v), 0.0) != w for v, w in zip(xs.tolist(), want.tolist())):
             return f"numpy.{uf.__name__} through its loop differs from numpy"
-    y = rng.uniform(-2, 2, 200)
-    if any(lib.sk_call(4, a, b) != w for a, b, w in zip(y.tolist(), x[:200].tolist(), np.arctan2(y, x[:200]).tolist())):
+    y = rng.uniform(-2, 2, n)
+    if any(lib.sk_call(4, a, b) != w for a, b, w in zip(y.tolist(), x[:n].tolist(), np.arctan2(y, x[:n]).tolist())):
         return "numpy.arctan2 through its loop differs from numpy"
-    v = rng.uniform(-5, 5, (60, 2))
+    v = rng.uniform(-5, 5, (max(n, 40), 2))
     d = rng.uniform(-1, 1, 2)
     if any(lib.sk_dot(p[0], p[1], d[0], d[1]) != float(p @ d) for p in v):
         return "a 2-vector dot product does not round as numpy's does"
-    for rows in (1, 2, 3, 7):
+    for rows in (1, 2, 3, 7, 12, 33):
         got = [lib.sk_matvec(rows, p[0], p[1], d[0], d[1]) for p in v[:rows]]
         if got != (v[:rows] @ d).tolist():
             return "a (rows, 2) @ 2 product does not round as numpy's does"
     xp, fp = np.linspace(0.0, 180.0, 3601), np.cumsum(rng.uniform(-1, 1, 3601))
-    probe = np.concatenate([rng.uniform(-1, 181, 300), xp[::97], [180.0, 0.0]])
+    probe = np.concatenate([rng.uniform(-1, 181, n), xp[::97], [180.0, 0.0]])
     want = np.interp(probe, xp, fp)
     xp_c, fp_c = ffi.from_buffer("double[]", xp), ffi.from_buffer("double[]", fp)
     slopes = (fp[1:] - fp[:-1]) / (xp[1:] - xp[:-1])

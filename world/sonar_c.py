@@ -43,6 +43,7 @@ typedef struct {
     const double *rays;
     int nrho;
     const double *rho;
+    const double *rho_path, *rho_level, *rho_keep;
     int nm;
     const double *m_logr, *m_db;
     int nneed;
@@ -60,6 +61,8 @@ sk_work *sk_work_new(void);
 void sk_work_free(sk_work *w);
 int sk_ping(const sk_model *m, sk_work *w, const double *sensors, int n, int *counts);
 int sk_detect(const sk_model *m, sk_work *w, int n, int s, const double *noise, int64_t *out);
+int sk_detect_all(const sk_model *m, sk_work *w, int n, const int *counts, const double *noise,
+                  int64_t *out, int *ns);
 double sk_pattern(const sk_model *m, double px, double py, double fx, double fy, double tx, double ty);
 double sk_threshold(const sk_model *m, double r);
 double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step, const double *slopes);
@@ -192,9 +195,17 @@ class CompiledAcoustics(sonar.SonarAcoustics):
         self._w = self._ffi.gc(self._lib.sk_work_new(), self._lib.sk_work_free)
         if self._w == self._ffi.NULL:
             raise MemoryError("sonar kernel workspace")
-        self._sens = np.zeros((16, 4))
+        self._sens = self._ffi.new("double[64]")       # up to 16 transducers: x, y, cos, sin
         self._counts = self._ffi.new("int[16]")
-        self._out = np.zeros(64, dtype=np.int64)
+        self._heard = self._ffi.new("int[16]")
+        self._grow(256)
+
+    def _grow(self, size: int) -> None:
+        """Room for `size` candidates' noise (2 each) and delays."""
+        self._noise = np.zeros(2 * size)
+        self._noise_p = self._ffi.cast("const double *", self._ffi.from_buffer(self._noise))
+        self._out = np.zeros(size, dtype=np.int64)
+        self._out_p = self._ffi.cast("int64_t *", self._ffi.from_buffer(self._out))
 
     def _arr(self, x, dtype=float):
         a = np.ascontiguousarray(x, dtype=dtype)
@@ -220,6 +231,16 @@ class CompiledAcoustics(sonar.SonarAcoustics):
         m.theta_inv_step = (len(th) - 1) / (th[-1] - th[0])                  # a first guess only
         m.nrays, m.rays = len(self._rays), self._arr(self._rays)
         m.nrho, m.rho = len(self._floor_rho), self._arr(self._floor_rho)
+        # the floor's candidates at each rho, as _floor and _audible form them (elementwise)
+        rho, h = self._floor_rho, cfg["sonar_height_m"]
+        path = 2.0 * np.sqrt(rho * rho + h * h)
+        m.rho_path = self._arr(path)
+        if cfg["sonar_floor_db"] is not None:
+            dep = np.degrees(np.arctan2(h, rho))
+            m.rho_level = self._arr(2.0 * np.interp(dep, self._theta, self._pat) + cfg["sonar_floor_db"])
+        else:
+            m.rho_level = self._arr(np.zeros_like(rho))
+        m.rho_keep = self._arr(sonar.threshold_db(path / 2) - 5 * cfg["sonar_amp_sigma_db"] - 1.0)
         m.nm, m.m_logr, m.m_db = len(sonar._M_RANGE), self._arr(np.log10(sonar._M_RANGE)), self._arr(sonar._M_DB)
         m.nneed, m.need_tab = len(self._need_tab), self._arr(self._need_tab)
         m.need_inv_step = 1.0 / sonar.NEED_STEP_M
@@ -248,24 +269,27 @@ class CompiledAcoustics(sonar.SonarAcoustics):
             return []
         if n > 16:
             return super().echoes(sensors)
-        sens = self._sens
+        sens, counts, lib = self._sens, self._counts, self._lib
         for i, s in enumerate(sensors):
-            sens[i, 0], sens[i, 1] = s[1], s[2]
-            sens[i, 2], sens[i, 3] = math.cos(s[3]), math.sin(s[3])
-        ffi, lib = self._ffi, self._lib
-        if not lib.sk_ping(self._m, self._w, ffi.cast("const double *", ffi.from_buffer(sens)), n, self._counts):
+            j = 4 * i
+            sens[j], sens[j + 1], sens[j + 2], sens[j + 3] = s[1], s[2], math.cos(s[3]), math.sin(s[3])
+        if not lib.sk_ping(self._m, self._w, sens, n, counts):
             raise MemoryError("sonar kernel: out of memory")
-        out = []
-        for s in range(n):
-            cnt = self._counts[s]
-            noise = self.rngs[sensors[s][0]].standard_normal((2, cnt))
-            if len(self._out) < cnt + 1:
-                self._out = np.zeros(2 * cnt + 1, dtype=np.int64)
-            k = lib.sk_detect(self._m, self._w, n, s, ffi.cast("const double *", ffi.from_buffer(noise)),
-                              ffi.cast("int64_t *", ffi.from_buffer(self._out)))
-            if k < 0:
-                raise MemoryError("sonar kernel: out of memory")
-            out.append(self._out[:k].tolist())
+        sizes = [counts[i] for i in range(n)]
+        if sum(sizes) > len(self._out):
+            self._grow(2 * sum(sizes))
+        at = 0
+        for s, cnt in zip(sensors, sizes):      # each receiver's draws, as _detect makes them
+            self.rngs[s[0]].standard_normal(out=self._noise[at:at + 2 * cnt].reshape(2, cnt))
+            at += 2 * cnt
+        heard = self._heard
+        if not lib.sk_detect_all(self._m, self._w, n, counts, self._noise_p, self._out_p, heard):
+            raise MemoryError("sonar kernel: out of memory")
+        delays = self._out[:sum(heard[i] for i in range(n))].tolist()
+        out, at = [], 0
+        for i in range(n):
+            out.append(delays[at:at + heard[i]])
+            at += heard[i]
         return out
 
 

@@ -86,6 +86,16 @@ static double f2(int k, double x, double x2)
     return y;
 }
 
+/* numpy's loop over n contiguous elements (in place allowed: numpy's loops accept it) */
+static void fn(int k, const double *x, double *y, ptrdiff_t n)
+{
+    if (n <= 0)
+        return;
+    char *a[2] = {(char *)x, (char *)y};
+    ptrdiff_t s[2] = {8, 8};
+    LOOP[k](a, &n, s, LDATA[k]);
+}
+
 /* ---- the model (arrays owned by the Python object) */
 typedef struct {
     int nw, nv, nc;
@@ -102,6 +112,7 @@ typedef struct {
     const double *rays;
     int nrho;
     const double *rho;
+    const double *rho_path, *rho_level, *rho_keep;  /* per rho: path, level less the loss, keep test's bar */
     int nm;
     const double *m_logr, *m_db;                           /* M(r) table: log10 r, dB */
     int nneed;
@@ -115,8 +126,8 @@ typedef struct {
 } sk_model;
 
 typedef struct sk_work {
-    int cap, len;
-    int *code;
+    int cap, len, n;               /* candidates kept; the ping's fired transducers */
+    int *code, *slot;              /* code = receiver + n * sender; slot = receiver */
     double *path, *level;
     uint8_t *floor;
     uint8_t *near;
@@ -130,6 +141,8 @@ typedef struct sk_work {
     double *sel;
     double *chalf, *vdist;         /* per ping: circle half-path bounds (n*n, nc), sensor-vertex distances */
     int ccap, vcap;
+    double *bt;                    /* batches of a kind's candidates: 8 rows of bcap */
+    int bcap;
 } sk_work;
 
 static int grow(void **p, size_t want, size_t size)
@@ -147,10 +160,10 @@ void sk_work_free(sk_work *w)
 {
     if (!w)
         return;
-    free(w->code); free(w->path); free(w->level); free(w->floor); free(w->near);
+    free(w->code); free(w->slot); free(w->path); free(w->level); free(w->floor); free(w->near);
     free(w->rdist); free(w->rbest); free(w->rtheta);
     free(w->s1); free(w->s2); free(w->s3); free(w->i1); free(w->i2); free(w->sel);
-    free(w->chalf); free(w->vdist);
+    free(w->chalf); free(w->vdist); free(w->bt);
     free(w);
 }
 
@@ -211,6 +224,14 @@ static double interp(double x, const double *xp, const double *fp, int n) { retu
 static inline double pattern_at(const sk_model *m, double deg)
 {
     return interp_g(deg, m->theta, m->pat, m->ntheta, m->theta_inv_step, m->pat_slope);
+}
+
+/* ReferenceAcoustics.pattern up to the arccos: the clipped cosine off the axis */
+static inline double pattern_cos(double px, double py, double fx, double fy, double tx, double ty)
+{
+    double dx = tx - px, dy = ty - py;
+    double nrm = npmax(norm2(dx, dy), 1e-12);
+    return npclip((dx * fx + dy * fy) / nrm, -1.0, 1.0);
 }
 
 /* ReferenceAcoustics.pattern */
@@ -289,13 +310,15 @@ static int push(sk_work *w, int code, double path, double level, int floor)
 {
     if (w->len == w->cap) {
         int cap = w->cap ? 2 * w->cap : 256;
-        if (!grow((void **)&w->code, cap, sizeof(int)) || !grow((void **)&w->path, cap, sizeof(double))
+        if (!grow((void **)&w->code, cap, sizeof(int)) || !grow((void **)&w->slot, cap, sizeof(int))
+            || !grow((void **)&w->path, cap, sizeof(double))
             || !grow((void **)&w->level, cap, sizeof(double)) || !grow((void **)&w->floor, cap, 1)
             || !grow((void **)&w->near, cap, 1))
             return 0;
         w->cap = cap;
     }
     w->code[w->len] = code;
+    w->slot[w->len] = code % w->n;
     w->path[w->len] = path;
     w->level[w->len] = level;
     w->floor[w->len] = (uint8_t)floor;
@@ -773,7 +796,17 @@ static int diffuse(ping_t *P)
             }
         }
     }
-    double legs[4];
+    /* the candidates' arguments of the transcendentals first, then each function over all of
+       them in one call of numpy's loop, then the levels: the same values in the same order */
+    int nb = P->n * nh;
+    if (nb > P->w->bcap) {
+        if (!grow((void **)&P->w->bt, 8 * (size_t)nb, sizeof(double)))
+            return 0;
+        P->w->bcap = nb;
+    }
+    double *c1 = P->w->bt, *c2 = c1 + nb, *lg1 = c2 + nb, *lg2 = lg1 + nb, *pth = lg2 + nb;
+    int *row = (int *)(pth + nb), *hit = row + nb;      /* two rows of ints in the sixth */
+    int cnt = 0;
     for (int k = 0; k < P->n * P->n; k++) {
         int ti = k / P->n, ri = k % P->n;
         double psx = PX(P, ti), psy = PY(P, ti), pqx = PX(P, ri), pqy = PY(P, ri);
@@ -788,14 +821,26 @@ static int diffuse(ping_t *P)
             double cos_r = fabs(rx * nx + ry * ny) / npmax(norm2(rx, ry), 1e-12);
             double path = norm2(tx, ty) + norm2(rx, ry);
             double rr = npmax(path / 2, 0.1);
-            double level = pattern(m, psx, psy, FX(P, ti), FY(P, ti), qx, qy)
-                           + pattern(m, pqx, pqy, FX(P, ri), FY(P, ri), qx, qy)
-                           + m->diffuse_db + 10 * f1(F_LOG10, npmax(cos_t * cos_r, 1e-6))
-                           - 10.0 * f1(F_LOG10, rr / 0.3);
-            LEG(legs, 0, qx, qy, pqx, pqy);
-            if (!offer(m, P->w, k, path, level, legs, 1))
-                return 0;
+            c1[cnt] = pattern_cos(psx, psy, FX(P, ti), FY(P, ti), qx, qy);
+            c2[cnt] = pattern_cos(pqx, pqy, FX(P, ri), FY(P, ri), qx, qy);
+            lg1[cnt] = npmax(cos_t * cos_r, 1e-6);
+            lg2[cnt] = rr / 0.3;
+            pth[cnt] = path;
+            row[cnt] = k;
+            hit[cnt] = h;
+            cnt++;
         }
+    }
+    fn(F_ACOS, c1, c1, cnt); fn(F_DEG, c1, c1, cnt);
+    fn(F_ACOS, c2, c2, cnt); fn(F_DEG, c2, c2, cnt);
+    fn(F_LOG10, lg1, lg1, cnt); fn(F_LOG10, lg2, lg2, cnt);
+    double legs[4];
+    for (int i = 0; i < cnt; i++) {
+        int h = hit[i];
+        double level = pattern_at(m, c1[i]) + pattern_at(m, c2[i]) + m->diffuse_db + 10 * lg1[i] - 10.0 * lg2[i];
+        LEG(legs, 0, hx[h], hy[h], PX(P, row[i] % P->n), PY(P, row[i] % P->n));
+        if (!offer(m, P->w, row[i], pth[i], level, legs, 1))
+            return 0;
     }
     return 1;
 }
@@ -929,7 +974,7 @@ static int floor_echo(ping_t *P)
     const sk_model *m = P->m;
     if (!m->has_floor)
         return 1;
-    double h = m->height, last = m->rho[m->nrho - 1];
+    double last = m->rho[m->nrho - 1];
     for (int k = 0; k < P->n * P->n; k++) {
         int ti = k / P->n, ri = k % P->n;
         if (!(PX(P, ti) == PX(P, ri) && PY(P, ti) == PY(P, ri)))
@@ -943,10 +988,8 @@ static int floor_echo(ping_t *P)
                 double rho = m->rho[i];
                 if (!(rho > done && rho <= done + t_hit))
                     continue;
-                double dep = f1(F_DEG, f2(F_ATAN2, h, rho));
-                double path = 2.0 * sqrt(rho * rho + h * h);
-                double level = 2.0 * pattern_at(m, dep) + m->floor_db + loss;
-                if (audible(m, path, level) && !push(P->w, k, path, level, 1))
+                double level = m->rho_level[i] + loss;
+                if (level > m->rho_keep[i] && !push(P->w, k, m->rho_path[i], level, 1))
                     return 0;
             }
             if (w < 0 || done + t_hit >= last)
@@ -970,7 +1013,7 @@ static int multiples(ping_t *P, int start)
     sk_work *w = P->w;
     int end = w->len, n = P->n, any = 0;
     for (int i = start; i < end; i++) {
-        w->near[i] = w->code[i] % n == w->code[i] / n && w->path[i] / 2 <= P->m->mult_range;
+        w->near[i] = w->slot[i] == w->code[i] / n && w->path[i] / 2 <= P->m->mult_range;
         any |= w->near[i];
     }
     if (!any)
@@ -991,6 +1034,7 @@ int sk_ping(const sk_model *m, sk_work *w, const double *sensors, int n, int *co
 {
     ping_t P = {m, w, n, sensors};
     w->len = 0;
+    w->n = n;
     if (!reach(&P))
         return 0;
     int start;
@@ -1005,7 +1049,7 @@ int sk_ping(const sk_model *m, sk_work *w, const double *sensors, int n, int *co
     for (int s = 0; s < n; s++)
         counts[s] = 0;
     for (int i = 0; i < w->len; i++)
-        counts[w->code[i] % n]++;
+        counts[w->slot[i]]++;
     return 1;
 }
 
@@ -1019,56 +1063,81 @@ static int cmp_i64(const void *x, const void *y)
    receiver's generator; delays out (room for counts[s]); returns how many. */
 int sk_detect(const sk_model *m, sk_work *w, int n, int s, const double *noise, int64_t *out)
 {
+    (void)n;
     int cnt = 0;
     for (int i = 0; i < w->len; i++)
-        cnt += w->code[i] % n == s;
+        cnt += w->slot[i] == s;
     const double *n0 = noise, *n1 = noise + cnt;
-    int64_t *d = out;
-    int first = -1, nd = 0, j = 0;
-    double fbest = INFINITY;
-    /* margins first: the floor's first heard echo stands for the floor */
-    if (!ensure_scratch(w, cnt + 1))
+    if (!ensure_scratch(w, cnt + 1) || !grow((void **)&w->i1, cnt + 1, sizeof(int))
+        || !grow((void **)&w->i2, cnt + 1, sizeof(int)))
         return -1;
-    double *margin = w->s1;
-    uint8_t *heard = (uint8_t *)w->s2;
-    int any_floor = 0;
-    for (int i = 0; i < w->len; i++) {
-        if (w->code[i] % n != s)
-            continue;
-        margin[j] = w->level[i] + m->sigma * n0[j] - threshold(m, w->path[i] / 2);
-        heard[j] = margin[j] > 0;
-        if (heard[j] && w->floor[i]) {
+    double *margin = w->s1, *lg = w->s2, *ex = w->s3;
+    int *idx = w->i1, *heard = w->i2;
+    int j = 0;
+    for (int i = 0; i < w->len; i++)
+        if (w->slot[i] == s) {
+            idx[j] = i;
+            lg[j++] = npmax(w->path[i] / 2, 0.10);        /* threshold()'s argument of log10 */
+        }
+    fn(F_LOG10, lg, lg, cnt);
+    /* margins: the floor's first heard echo stands for the floor */
+    int first = -1, any_floor = 0;
+    double fbest = INFINITY;
+    for (j = 0; j < cnt; j++) {
+        int i = idx[j];
+        double thr = w->path[i] / 2 > MAX_RANGE_M ? 1e3 : interp(lg[j], m->m_logr, m->m_db, m->nm);
+        margin[j] = w->level[i] + m->sigma * n0[j] - thr;
+        if (margin[j] > 0 && w->floor[i]) {
             any_floor = 1;
             if (w->path[i] < fbest) {
                 fbest = w->path[i];
                 first = j;
             }
         }
-        j++;
     }
-    j = 0;
-    for (int i = 0; i < w->len; i++) {
-        if (w->code[i] % n != s)
-            continue;
-        int h = heard[j];
+    int nd = 0;
+    for (j = 0; j < cnt; j++) {
+        int i = idx[j], h = margin[j] > 0;
         if (any_floor)
             h = (h && !w->floor[i]) || j == first;
         if (h) {
-            double path = w->path[i], r = path / 2;
-            double sd = m->rsig + m->rfrac * r;
-            double t = (path + 2 * sd * n1[j]) / m->c
-                       + m->carrier * (1.0 + 3.0 * f1(F_EXP, -npmax(margin[j], 0) / 6.0));
-            double v = rint(t * 1e9);
-            d[nd++] = (int64_t)npmax(0, v);
+            heard[nd] = j;
+            ex[nd++] = -npmax(margin[j], 0) / 6.0;
         }
-        j++;
+    }
+    fn(F_EXP, ex, ex, nd);
+    int64_t *d = out;
+    for (int q = 0; q < nd; q++) {
+        int jj = heard[q], i = idx[jj];
+        double path = w->path[i], r = path / 2;
+        double sd = m->rsig + m->rfrac * r;
+        double t = (path + 2 * sd * n1[jj]) / m->c + m->carrier * (1.0 + 3.0 * ex[q]);
+        double v = rint(t * 1e9);
+        d[q] = (int64_t)npmax(0, v);
     }
     qsort(d, nd, sizeof(int64_t), cmp_i64);
     int k = 0;
-    for (int i = 0; i < nd; i++)
-        if (k == 0 || d[i] - d[k - 1] >= MULTI_ECHO_NS)
-            d[k++] = d[i];
+    for (int q = 0; q < nd; q++)
+        if (k == 0 || d[q] - d[k - 1] >= MULTI_ECHO_NS)
+            d[k++] = d[q];
     return k;
+}
+
+/* sk_detect for every receiver: noise holds each receiver's (2, counts[s]) draws one after the
+   other; the delays go to out one receiver after the other, how many of each to ns[s].
+   out has room for the ping's candidates. Returns 1, or 0 when out of memory. */
+int sk_detect_all(const sk_model *m, sk_work *w, int n, const int *counts, const double *noise,
+                  int64_t *out, int *ns)
+{
+    for (int s = 0; s < n; s++) {
+        int k = sk_detect(m, w, n, s, noise, out);
+        if (k < 0)
+            return 0;
+        ns[s] = k;
+        noise += 2 * (ptrdiff_t)counts[s];
+        out += k;
+    }
+    return 1;
 }
 
 /* self-checks for sonar_c.py: the kernel's primitives on given inputs */

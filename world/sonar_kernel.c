@@ -137,7 +137,8 @@ typedef struct sk_work {
     /* scratch */
     int scap;
     double *s1, *s2, *s3;
-    int *i1, *i2;
+    int *i1, *i2, *i3;
+    int *pairs, npairs, pcap;      /* the corner kind's (face 1, face 2) rows of the ping */
     double *sel;
     double *chalf, *vdist;         /* per ping: circle half-path bounds (n*n, nc), sensor-vertex distances */
     int ccap, vcap;
@@ -162,7 +163,7 @@ void sk_work_free(sk_work *w)
         return;
     free(w->code); free(w->slot); free(w->path); free(w->level); free(w->floor); free(w->near);
     free(w->rdist); free(w->rbest); free(w->rtheta);
-    free(w->s1); free(w->s2); free(w->s3); free(w->i1); free(w->i2); free(w->sel);
+    free(w->s1); free(w->s2); free(w->s3); free(w->i1); free(w->i2); free(w->i3); free(w->pairs); free(w->sel);
     free(w->chalf); free(w->vdist); free(w->bt);
     free(w);
 }
@@ -536,46 +537,108 @@ static int ensure_scratch(sk_work *w, int n)
     return 1;
 }
 
+/* The (face 1, face 2) pairs of pair k the level bound lets through, in the reference's order
+   (face 1, then face 2, ascending), appended to w->pairs. */
+static int corner_pairs(ping_t *P, int k)
+{
+    const sk_model *m = P->m;
+    sk_work *w = P->w;
+    int nw = m->nw, ti = k / P->n, ri = k % P->n;
+    int mono = PX(P, ti) == PX(P, ri) && PY(P, ti) == PY(P, ri);
+    double *b1 = w->s1, *b2 = w->s2, *d2v = w->s3;
+    int *f1 = w->i1, *f2 = w->i2;
+    double m1 = -INFINITY, m2 = -INFINITY;
+    for (int j = 0; j < nw; j++) {
+        b1[j] = RB(P, ti, j) + m->refl[j];
+        b2[j] = RB(P, ri, j) + m->refl[j];
+        m1 = npmax(m1, b1[j]);
+        m2 = npmax(m2, b2[j]);
+    }
+    int n1 = 0, n2 = 0;                          /* faces that can be first / last */
+    for (int j = 0; j < nw; j++) {
+        if (b1[j] + m2 > need(m, RD(P, ti, j) / 2))
+            f1[n1++] = j;
+        if (b2[j] + m1 > need(m, RD(P, ri, j) / 2))
+            f2[n2++] = j;
+    }
+    for (int b = 0; b < n2; b++) {               /* face 2's bound and distance, packed */
+        d2v[b] = RD(P, ri, f2[b]);
+        b2[nw + b] = b2[f2[b]];
+    }
+    const double *b2v = b2 + nw, *tab = m->need_tab;
+    double inv = m->need_inv_step / 2, lastf = (double)(m->nneed - 1);
+    int last = m->nneed - 1, start = 0;
+    for (int a = 0; a < n1; a++) {
+        int i = f1[a];
+        double bi = b1[i], di = RD(P, ti, i);
+        if (mono)                                /* one order of a monostatic pair: j > i */
+            while (start < n2 && f2[start] <= i)
+                start++;
+        for (int b = start; b < n2; b++) {
+            double x = (di + d2v[b]) * inv;      /* need((d1 + d2) / 2) */
+            int q = x < lastf ? (int)x : last;
+            if (!(bi + b2v[b] > tab[q]) || f2[b] == i)
+                continue;
+            if (w->npairs == w->pcap) {
+                int cap = w->pcap ? 2 * w->pcap : 1024;
+                if (!grow((void **)&w->pairs, 2 * (size_t)cap, sizeof(int)))
+                    return 0;
+                w->pcap = cap;
+            }
+            w->pairs[2 * w->npairs] = i;
+            w->pairs[2 * w->npairs + 1] = f2[b];
+            w->npairs++;
+        }
+    }
+    return 1;
+}
+
 static int corner(ping_t *P)
 {
     const sk_model *m = P->m;
-    int nw = m->nw;
+    sk_work *w = P->w;
+    int nw = m->nw, n = P->n;
     if (nw < 2)
         return 1;
-    if (!ensure_scratch(P->w, nw) || !grow((void **)&P->w->i1, nw, sizeof(int))
-        || !grow((void **)&P->w->i2, nw, sizeof(int)))
+    if (!ensure_scratch(w, 2 * nw) || !grow((void **)&w->i1, nw + 1, sizeof(int))
+        || !grow((void **)&w->i2, nw + 1, sizeof(int)) || !grow((void **)&w->i3, nw + 1, sizeof(int)))
         return 0;
-    double *b1 = P->w->s1, *b2 = P->w->s2;
-    int *f1 = P->w->i1, *f2 = P->w->i2;
-    for (int k = 0; k < P->n * P->n; k++) {
-        int ti = k / P->n, ri = k % P->n;
-        int mono = PX(P, ti) == PX(P, ri) && PY(P, ti) == PY(P, ri);
-        double m1 = -INFINITY, m2 = -INFINITY;
-        for (int j = 0; j < nw; j++) {
-            b1[j] = RB(P, ti, j) + m->refl[j];
-            b2[j] = RB(P, ri, j) + m->refl[j];
-            m1 = npmax(m1, b1[j]);
-            m2 = npmax(m2, b2[j]);
-        }
-        int n1 = 0, n2 = 0;                      /* faces that can be first / last */
-        for (int j = 0; j < nw; j++) {
-            if (b1[j] + m2 > need(m, RD(P, ti, j) / 2))
-                f1[n1++] = j;
-            if (b2[j] + m1 > need(m, RD(P, ri, j) / 2))
-                f2[n2++] = j;
-        }
-        for (int a = 0; a < n1; a++) {
-            int i = f1[a];
-            for (int b = 0; b < n2; b++) {
-                int j = f2[b];
-                if (mono ? j <= i : j == i)
-                    continue;
-                if (!(b1[i] + b2[j] > need(m, (RD(P, ti, i) + RD(P, ri, j)) / 2)))
-                    continue;
-                if (!two_bounce(P, k, i, j))
+    int from[16 * 16];                           /* pair k's rows in w->pairs: [from, to) */
+    int to[16 * 16];
+    w->npairs = 0;
+    for (int k = 0; k < n * n; k++) {
+        int ti = k / n, ri = k % n;
+        int rev = ri * n + ti;
+        from[k] = w->npairs;
+        if (ri < ti && !(PX(P, ti) == PX(P, ri) && PY(P, ti) == PY(P, ri))) {
+            /* the reverse pair's rows with the faces swapped (its bound is the same sum): ordered
+               by the new face 1 with a stable counting sort, face 2 stays ascending */
+            int cnt = to[rev] - from[rev], *c = w->i3;
+            if (w->npairs + cnt > w->pcap) {
+                int cap = 2 * (w->npairs + cnt);
+                if (!grow((void **)&w->pairs, 2 * (size_t)cap, sizeof(int)))
                     return 0;
+                w->pcap = cap;
             }
+            memset(c, 0, (nw + 1) * sizeof(int));
+            for (int q = from[rev]; q < to[rev]; q++)
+                c[w->pairs[2 * q + 1] + 1]++;
+            for (int j = 0; j < nw; j++)
+                c[j + 1] += c[j];
+            int *dst = w->pairs + 2 * (size_t)w->npairs;
+            for (int q = from[rev]; q < to[rev]; q++) {
+                int at = c[w->pairs[2 * q + 1]]++;
+                dst[2 * at] = w->pairs[2 * q + 1];
+                dst[2 * at + 1] = w->pairs[2 * q];
+            }
+            w->npairs += cnt;
+        } else if (!corner_pairs(P, k)) {
+            return 0;
         }
+        to[k] = w->npairs;
+        for (int q = from[k]; q < to[k]; q++)
+            if (!two_bounce(P, k, w->pairs[2 * q], w->pairs[2 * q + 1]))
+                return 0;
     }
     return 1;
 }

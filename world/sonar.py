@@ -50,6 +50,8 @@ transducer images cannot be joined through both faces, are never built; occlusio
 faces whose box meets the leg's, all legs in one batch; rooms of 64+ faces are cut per ping to the
 faces within 2 x 35 ft. Rooms of few faces run the reference's arrays kind by kind (cheaper
 there). Exact: the same kept candidates, floats and noise draws (tests/test_acoustics_fastpath.py).
+The world pings through world/sonar_c.py's `CompiledAcoustics`: SonarAcoustics' ping in C, the
+same echoes and draws again (tests/test_acoustics_compiled.py); numpy's path where it cannot build.
 
 Supported: all of the above, multipath of orders 1 and 2 (3 for circles), occlusion by faces and
 circles.

@@ -128,3 +128,19 @@ def test_without_a_compiler_the_world_says_so_once_and_uses_numpy(tmp_path, monk
     World(room, seed=1)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("world: sonar acoustics on numpy (the C kernel is unavailable:")
+
+
+def test_the_kernel_is_built_into_build_named_by_its_inputs(kernel, tmp_path, monkeypatch):
+    """A changed source or flag is a new name, so a stale build is never loaded."""
+    from pathlib import Path
+    name = sonar_c._module_name()
+    assert Path(kernel.__file__).parent == sonar_c.BUILD_DIR and Path(kernel.__file__).name.startswith(name)
+    source = sonar_c.SOURCE
+    edited = tmp_path / "sonar_kernel.c"
+    edited.write_text(source.read_text() + "/* edited */\n")
+    monkeypatch.setattr(sonar_c, "SOURCE", edited)
+    assert sonar_c._module_name() != name
+    monkeypatch.setattr(sonar_c, "SOURCE", source)
+    assert sonar_c._module_name() == name
+    monkeypatch.setattr(sonar_c, "CFLAGS", sonar_c.CFLAGS + ["-O3"])
+    assert sonar_c._module_name() != name

@@ -144,3 +144,12 @@ def test_the_kernel_is_built_into_build_named_by_its_inputs(kernel, tmp_path, mo
     assert sonar_c._module_name() == name
     monkeypatch.setattr(sonar_c, "CFLAGS", sonar_c.CFLAGS + ["-O3"])
     assert sonar_c._module_name() != name
+
+
+def test_a_corridor_longer_than_a_pings_reach(kernel):
+    """numpy's model cuts rooms of 64+ faces to the faces within reach of each ping; the kernel
+    takes the whole room (culled by its bounds): the same echoes."""
+    from tests.test_acoustics_fastpath import corridor_toml
+    room = load_text(corridor_toml())
+    assert len(room.segments()) >= 64
+    assert compare(kernel, room, random_pings(room, 10, seed=4), seed=4) > 10

@@ -153,3 +153,19 @@ def test_a_corridor_longer_than_a_pings_reach(kernel):
     room = load_text(corridor_toml())
     assert len(room.segments()) >= 64
     assert compare(kernel, room, random_pings(room, 10, seed=4), seed=4) > 10
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4, 5, 6])
+def test_generated_rooms_of_the_mapping_family(kernel, seed):
+    """world/roomgen.py's rectilinear rooms (doors, closets, boxes against walls)."""
+    from world.roomgen import generate
+    room = load_text(generate(seed).toml())
+    assert compare(kernel, room, random_pings(room, 12, seed=seed), seed=seed) > 12
+
+
+def test_smooth_and_absorbent_walls_without_diffuse_scatter(kernel):
+    """No rough face: the diffuse kind is never built; the floor still answers."""
+    for material in ("smooth", "absorbent"):
+        room = load_text(dense_toml(16).replace('material = "rough"', f'material = "{material}"'))
+        assert not any(s.material == "rough" for s in room.segments())
+        assert compare(kernel, room, random_pings(room, 12, seed=9), seed=9) > 0

@@ -28,16 +28,16 @@ CASES = {
 }
 
 GOLDEN = {
-    "map-fig81-s1": {"bus.asc": "ecd3d310e4a38edc", "serial.log": "6d53f3cde16b2966",
+    "map-fig81-s1": {"bus.asc": "ecd3d310e4a38edc", "serial.log": "976ef476dfb326e5",
                      "events.jsonl": "ce75fe4a771debba", "sonar.csv": "9f82499c6b3f5228",
                      "trajectory.csv": "0d3fe456e6a98862"},
-    "wander-obstacles-s2": {"bus.asc": "3d5eaa0d48686200", "serial.log": "26c34f382638ddf4",
+    "wander-obstacles-s2": {"bus.asc": "3d5eaa0d48686200", "serial.log": "fa21ebe1e09f53e3",
                             "events.jsonl": "9aface5340823d24", "sonar.csv": "9046d48f715432c4",
                             "trajectory.csv": "b8b25f91abb38cbb"},
-    "fuzzy-obstacles-s1": {"bus.asc": "41a6dab3febf252e", "serial.log": "f4f37fd11b5f45cc",
+    "fuzzy-obstacles-s1": {"bus.asc": "41a6dab3febf252e", "serial.log": "78bfc2a2c98aa4bb",
                            "events.jsonl": "4337488f0898c99b", "sonar.csv": "daa759a7cce39f3a",
-                           "trajectory.csv": "555acccd44d8b54a"},
-    "light-s1": {"bus.asc": "d00e3fe5b267d4f2", "serial.log": "11a6f5d8792ed6f4",
+                           "trajectory.csv": "13c298d98cb2c579"},
+    "light-s1": {"bus.asc": "d00e3fe5b267d4f2", "serial.log": "3deb78ccb404ace0",
                  "events.jsonl": "7ecb205140ffe647", "sonar.csv": "cf8d1a1c26f98275",
                  "trajectory.csv": "024cac60124f55c0"},
 }

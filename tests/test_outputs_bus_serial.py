@@ -148,6 +148,28 @@ def test_a_receive_error_is_on_its_bytes_own_line(tmp_path):
     assert len(brk) == 1 and 5.0 <= float(brk[0].split()[1]) < 5.01
 
 
+def test_bytes_the_run_ended_on_are_listed_as_end(tmp_path):
+    """A run that ends inside a packet (the first leaves at 0.318 s, 121 ms long): the bytes of the
+    last quantum never reach COM2 (the line is a quantum behind) and a byte whose stop bit comes
+    after the end is undecided; serial.log still lists every byte the board sent, with rx `end`,
+    as sigrok decodes them from wires.vcd's TXD; the five processes write the same file."""
+    s = run_inprocess("cruise", "empty", seed=1, until_s=0.4, out_dir=tmp_path / "one", vcd=True)
+    _, rows = serial(tmp_path / "one")
+    assert len(rows) == s["sonar"]["bytes"] == 20
+    ended = [r for r in rows if r[3] == "end"]
+    assert ended == rows[-len(ended):] and 1 <= len(ended) <= 3
+    assert all(float(r[0]) + 9.5 / 2400 > 0.395 for r in ended)   # stop bit after the last feed
+    assert {r[3] for r in rows[:-len(ended)]} == {"ok", "OE"}
+    from tests.test_vcd import sigrok
+    rx = sigrok("-i", str(tmp_path / "one" / "wires.vcd"), "-I", "vcd:downsample=1000", "-P",
+                "uart:rx=TXD:baudrate=2400", "-A", "uart=rx-data")
+    assert [int(line.split()[-1], 16) for line in rx.splitlines()] == [int(r[1], 16) for r in rows]
+    r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=cruise", "ROOM=empty", "UNTIL=0.4",
+                        f"OUT={tmp_path / 'five'}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "five/serial.log").read_bytes() == (tmp_path / "one/serial.log").read_bytes()
+
+
 # ------------------------------------------------------------------------------------ summary.json
 def test_normal_pose_folds_the_heading_as_the_trajectory_does():
     from wire.summary import normal_pose
@@ -181,7 +203,8 @@ def test_summary_records_the_inputs_and_a_command_that_repeats_the_run(tmp_path)
 
 def test_equal_runs_in_different_directories_have_equal_digests(tmp_path):
     """A map run to closure writes its map (the map-written event names the files); it ends
-    turned by more than a half turn, and summary.json gives the heading as trajectory.csv does."""
+    turned by more than a half turn, and summary.json gives the heading as trajectory.csv does,
+    whose last row is the pose at the run's end."""
     short = tmp_path / "s"
     long_ = tmp_path / ("a_much_longer_run_directory_name_" * 4) / "deeper" / "run"
     got = []
@@ -199,7 +222,9 @@ def test_equal_runs_in_different_directories_have_equal_digests(tmp_path):
     saved = json.loads((short / "summary.json").read_text())
     last = (short / "trajectory.csv").read_text().splitlines()[-1].split(",")
     assert -180 <= saved["final_pose"][2] < 180
-    assert saved["final_pose"][2] == pytest.approx(float(last[3]), abs=0.05)
+    # the run ends between two 0.1 s samples (the map closes): the last row is the end pose
+    assert float(last[0]) == saved["virtual_seconds"] and float(last[0]) * 10 % 1 != 0
+    assert [float(v) for v in last[1:4]] == saved["final_pose"]
 
 
 # ------------------------------------------------------------------------------------ the console

@@ -79,6 +79,7 @@ def run_inprocess(mission: str = "wander", room: str = "empty", seed: int = 1,
     outcome = decide_outcome(cfg, stats, stop, None)
     events = merge_events({h.name: h.events.events for h in run.hosts})
     if out:
+        run.ctl.line_left(run.frames, run.t)          # the last quantum's bytes, never at COM2
         for h in run.hosts:
             h.write_files(out)
         if cfg.trace and cfg.vcd:

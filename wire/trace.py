@@ -68,7 +68,7 @@ SERIAL_HEADER = (
     "starting with # are comments)\n"
     "# t_s byte char rx    t_s: start bit, virtual s since power-on; byte: hex; char: printable "
     "ASCII or '.'; rx: what the 16550 took: ok, its error flags (BI,FE,PE,OE), or none; "
-    ":XX the byte(s) it took where they differ\n")
+    ":XX the byte(s) it took where they differ; end: the run ended before it got the byte\n")
 HOLD_NS = 10**9          # a byte's line is written at the latest this long after its start bit
 
 
@@ -116,17 +116,19 @@ class SerialLog:
             n += 1
         self._write(n)
 
-    def _write(self, n: int) -> None:
-        """The lines of the first n pending bytes (no later character can be theirs)."""
-        for t, byte, _, errors, taken in self.pending[:n]:
-            rx = ",".join(sorted(errors)) or ("ok" if taken else "none")
+    def _write(self, n: int, end_ns: int | None = None) -> None:
+        """The lines of the first n pending bytes (no later character can be theirs); with the
+        run's end, a byte whose stop bit COM2 had not sampled by then is `end`, not `none`."""
+        for t, byte, bit_ns, errors, taken in self.pending[:n]:
+            undecided = end_ns is not None and t + 9.5 * bit_ns > end_ns
+            rx = ",".join(sorted(errors)) or ("ok" if taken else "end" if undecided else "none")
             if taken and taken != [byte]:
                 rx += ":" + "+".join(f"{b:02X}" for b in taken)
             self.fh.write(serial_row(t, byte, rx))
         del self.pending[:n]
 
-    def close(self) -> None:
-        self._write(len(self.pending))
+    def close(self, end_ns: int | None = None) -> None:
+        self._write(len(self.pending), end_ns)
         self.fh.close()
 
 

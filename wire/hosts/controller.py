@@ -89,7 +89,10 @@ class ControllerHost:
         self._behaviour = None
         self._result_sent = False
         self.hold = hold                   # True: records wait for commit() (five processes)
-        self.held: deque = deque()         # (t1, marks at the quantum's start, serial calls, cycles)
+        self.held: deque = deque()         # (t1, marks, serial calls, cycles, frames fed at its start)
+        self._fed: list = []               # the frames begin() gave the UART this quantum
+        self._left: list = []              # frames the board sent that COM2 never got (run ended)
+        self._end_ns: int | None = None
         self._serial_calls: list = []
         self._marks = self._running = None
         self._map_events = 0
@@ -140,6 +143,7 @@ class ControllerHost:
                 self.events.protocol("sonar-serial", "line-bytes-lost", expected=len(frames),
                                      read=len(data))
             frames = [(t, bit, b) for (t, bit, _), b in zip(frames, data)]
+        self._fed = frames
         if self.serial_log is not None:
             self._serial_calls.append((self.serial_log.settle, (t0,)))
         if self._uart_faults:
@@ -179,7 +183,8 @@ class ControllerHost:
         self.sched.run_until(t1)
         status = self.status()
         self.bus.end_quantum(t1, status)
-        self.held.append((t1, self._marks, self._serial_calls, self.bus_trace.take()))
+        self.held.append((t1, self._marks, self._serial_calls, self.bus_trace.take(), self._fed))
+        self._fed = []
         self._serial_calls = []
         self._running = None
         if not self.hold:
@@ -201,19 +206,26 @@ class ControllerHost:
     def commit(self, t_ns: int) -> None:
         """Write out the held records of every quantum ending at or before t_ns."""
         while self.held and self.held[0][0] <= t_ns:
-            _, _, calls, cycles = self.held.popleft()
+            _, _, calls, cycles, _ = self.held.popleft()
             for fn, args in calls:
                 fn(*args)
             self.bus_trace.write(cycles)
 
-    def truncate(self, t_stop: int) -> None:
-        """The world ended the run after the quantum ending at t_stop: drop every later record."""
-        later = [q[1] for q in self.held if q[0] > t_stop]
+    def truncate(self, t_stop: int, line_after: list | None = None) -> None:
+        """The world ended the run after the quantum ending at t_stop: drop every later record.
+        `line_after`: the frames of the last quantum run (the board sent them, COM2 never got
+        them); when later quanta are dropped, the frames fed at the first dropped one are those."""
+        later = [q for q in self.held if q[0] > t_stop]
+        left = later[0][4] if later else (line_after or [])
+        later = [q[1] for q in later]
         if self._running is not None:          # a quantum cut short (blocked on a board that ended)
+            if not later:
+                left = self._fed
             later.append(self._running)
             self._running = None
             self.bus_trace.take()
             self._serial_calls = []
+        self.line_left(left, t_stop)
         if later:
             (n_ev, counts, n_pk, reads, writes, by_addr, line_bytes, result, nav, nodes,
              sent) = later[0]
@@ -265,12 +277,20 @@ class ControllerHost:
         if self.kernel is None:
             self.cpu.close()
 
+    def line_left(self, frames: list, t_end_ns: int) -> None:
+        """The run ended at t_end_ns; `frames` (the last quantum's) never reached COM2: serial.log
+        still lists them (rx `end`), so it has every byte the board sent (summary sonar.bytes)."""
+        self._left = [f for f in frames if f[0] < t_end_ns]
+        self._end_ns = t_end_ns
+
     def write_files(self, out: Path) -> None:
         self.close()
         self.commit(2**63 - 1)            # whatever truncate() kept (a run ended otherwise: all)
         self.bus_trace.close()
         if self.serial_log is not None:
-            self.serial_log.close()
+            for t, bit, byte in self._left:
+                self.serial_log.sent(t, byte, bit)
+            self.serial_log.close(self._end_ns)
             self.serial_log = None
         with open(out / "sonar.csv", "w") as fh:
             fh.write("t," + ",".join(f"d{i}" for i in range(9)) + "\n")
@@ -307,16 +327,17 @@ def run_controller(host: ControllerHost, world: Channel, frames: Channel, cfg,
     waits for it, and the world's STOP says after which quantum; what the controller made
     later is dropped (ControllerHost.truncate)."""
     try:
-        _quanta(host, frames, cfg, progress)
+        line = _quanta(host, frames, cfg, progress)
     except ChannelClosed:
         t_stop, _ = _world_stop(world, progress)       # the world's own end, or lost: raises
         host.truncate(t_stop)
         return
     t_stop, _ = _world_stop(world, progress)
-    host.truncate(t_stop)
+    host.truncate(t_stop, line)
 
 
-def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> None:
+def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> list:
+    """The quanta; returns the last quantum's sonar frames (never given to COM2)."""
     q, limit = cfg.quantum_ns, cfg.limit_ns
     # a posted board is ticked by the world: its answer inside a quantum means the world runs it
     loco = next((b for b in host.bus.targets if getattr(b, "posted", False)), None)
@@ -329,8 +350,6 @@ def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> None:
         answered = getattr(loco, "answered_ns", None)
         if answered is not None:                 # the board served this quantum: the world runs it
             host.commit((answered // q + 1) * q)
-        if status and "result" in status:
-            break
         line = []
         if sonar_next is not None and sonar_next < t1:    # the board ran this quantum: its frames
             progress.waiting("sonar FRAMES")
@@ -338,7 +357,10 @@ def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> None:
             if t_frames != t1:
                 raise ChannelClosed(f"sonar frames for {t_frames} ns in the quantum ending {t1} ns")
             host.commit(t_frames)
+        if status and "result" in status:
+            break
         t = t1
+    return line
 
 
 def _world_stop(world: Channel, progress) -> tuple[int, str]:

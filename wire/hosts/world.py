@@ -133,6 +133,7 @@ class WorldHost:
         return counts[0] - self._slipped[0], counts[1] - self._slipped[1]
 
     def _sample(self, t: int) -> None:
+        self._sampled_ns = t
         x, y, h = self.world.pose()
         h = (h + 180.0) % 360.0 - 180.0
         self.trajectory.append((t / S, x, y, h, self.behaviour))
@@ -201,10 +202,18 @@ class WorldHost:
                 "faults": self.faults.counts()}
 
     def write_files(self, out: Path) -> None:
+        if self.clock.now > self._sampled_ns:      # a run that ended between two samples: its
+            self._sample(self.clock.now)           # last row is the end pose (summary final_pose)
         with open(out / "trajectory.csv", "w") as fh:
             fh.write("t,x,y,heading_deg,behaviour\n")
             for t, x, y, h, b in self.trajectory:
-                fh.write(f"{t:.1f},{x:.4f},{y:.4f},{h:.2f},{b}\n")
+                fh.write(f"{_seconds(t)},{x:.4f},{y:.4f},{h:.2f},{b}\n")
+
+
+def _seconds(t: float) -> str:
+    """A sample's time: one decimal on the 0.1 s grid, the exact quantum end otherwise."""
+    text = f"{t:.1f}"
+    return text if float(text) == t else f"{t:.9f}".rstrip("0")
 
 
 # --------------------------------------------------------------------------------------- loop

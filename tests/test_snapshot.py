@@ -5,6 +5,7 @@ drawn is checked against sonar.csv read with the csv module.
 """
 import csv
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -59,9 +60,22 @@ def test_the_packet_drawn_is_the_last_accepted_at_or_before_t_and_its_age_is_sho
     times = [t for t, _ in accepted(run)]
     t = round(times[2] - 0.01, 2)              # just before the third packet: the second is drawn
     assert title(snapshot(run, t)).endswith(
-        f"t = {t:.2f} s: packet accepted at {times[1]:.2f} s ({t - times[1]:.2f} s old)")
+        f"t = {t:.2f} s: packet accepted at {times[1]:.6f} s ({t - times[1]:.6f} s old)")
     exact = times[2]                           # at the very time of acceptance: that packet, age 0
-    assert title(snapshot(run, exact)).endswith(f"packet accepted at {exact:.2f} s (0.00 s old)")
+    assert title(snapshot(run, exact)).endswith(f"packet accepted at {exact:.6f} s (0.00 s old)")
+
+
+def test_two_moments_a_microsecond_apart_are_two_pictures_each_saying_its_time(run):
+    """sonar.csv's times have six decimals: T at the acceptance and 2 us before it are two
+    files, one with that packet and one with the previous, and each title's numbers read back
+    as T, the packet's time and the age (T:g and two decimals made them alike)."""
+    times = [t for t, _ in accepted(run)]
+    at, before = times[2], round(times[2] - 2e-6, 6)
+    a, b = snapshot(run, before), snapshot(run, at)
+    assert a != b and a.exists() and b.exists() and float(b.name[6:-4]) == at
+    for png, t, packet in ((a, before, times[1]), (b, at, at)):
+        got = re.search(r"t = (\S+) s: packet accepted at (\S+) s \((\S+) s old\)", title(png))
+        assert [float(x) for x in got.groups()] == [t, packet, round(t - packet, 9)], title(png)
 
 
 @pytest.mark.parametrize("t", ["-0.5", "6.5", "nan"])

@@ -3,7 +3,8 @@
 For each virtual time T (seconds) it takes the robot's true pose from `trajectory.csv` (the last
 row at or before T) and the last packet the controller had accepted at or before T from
 `sonar.csv`, and draws the nine beams and their readings over the room (`sonar-<T>.png` in the
-run directory). The title gives T, the packet's acceptance time and its age (T minus that time);
+run directory, T to the ns as given: 2.61 and 2.610002 are two files). The title gives T, the
+packet's acceptance time and its age (T minus that time), each to the digits it has;
 before the first accepted packet the beams are drawn without readings and the title says so.
 
 Refused, each with one line on stderr and exit 2 (no traceback): a T that is not a number, a T
@@ -64,11 +65,19 @@ class Run:
         return self.sonar[k] if k >= 0 else None
 
 
+def seconds(t: float, decimals: int = 2) -> str:
+    """Virtual seconds with at least `decimals` decimals and as many more (to the ns) as T or a
+    packet's time has: 2.61 and 2.610002 are two different moments and read as two."""
+    text = f"{round(t, 9):.9f}".rstrip("0")
+    whole, _, frac = text.partition(".")
+    return f"{whole}.{frac.ljust(decimals, '0')}" if decimals else text.rstrip(".")
+
+
 def describe(t: float, packet) -> str:
     if packet is None:
-        return f"t = {t:.2f} s: no sonar packet accepted yet"
+        return f"t = {seconds(t)} s: no sonar packet accepted yet"
     at = packet[0]
-    return f"t = {t:.2f} s: packet accepted at {at:.2f} s ({t - at:.2f} s old)"
+    return f"t = {seconds(t)} s: packet accepted at {seconds(at)} s ({seconds(t - at)} s old)"
 
 
 def snapshot(run_dir: Path, t: float) -> Path:
@@ -82,7 +91,7 @@ def snapshot(run_dir: Path, t: float) -> Path:
     except RoomError as exc:
         raise SnapshotError(f"{run.dir}: the run's room: {exc}") from None
     packet = run.packet_at(t)
-    out = run.dir / f"sonar-{t:g}.png"
+    out = run.dir / f"sonar-{seconds(t, 0)}.png"     # one file per distinct T (not T:g's 6 digits)
     plot_sonar(room, run.pose_at(t), packet[1] if packet else None, str(out),
                sensor7_deg=run.summary.get("sensor7", 300), note=describe(t, packet))
     return out

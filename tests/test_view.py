@@ -85,6 +85,9 @@ def test_progress_line_gives_limit_percent_eta_and_rtf():
     assert "t =    30.0 / 120 s virtual ( 25.0 %)" in line
     assert "ETA 0:30" in line and "3.0x real time" in line
     assert p.line(30.0, "paused", 10.0).endswith("paused")
+    long_run = ConsoleProgress(Path("/nonexistent"), 900.0, tty=False)
+    assert "ETA --:--" in long_run.line(0.03, "", 1.0)      # start-up, not a rate: no 26 h ETA
+    assert "ETA 1:39" in long_run.line(9.0, "", 1.0)      # (900 - 9) / 9x
 
 
 def test_replay_serves_the_run_directory_files(tmp_path):

@@ -34,7 +34,9 @@ class ConsoleProgress:
     def line(self, t: float, waiting: str, elapsed: float) -> str:
         pct = 100.0 * t / self.limit_s if self.limit_s else 0.0
         rtf = t / elapsed if elapsed > 0 else 0.0
-        eta = (self.limit_s - t) / rtf if rtf > 0 else None
+        # before 1 % of the run the rate is mostly start-up (a map run's first line at t = 0.03 s
+        # said "ETA 26:20:11"): no ETA until the rate means something
+        eta = (self.limit_s - t) / rtf if rtf > 0 and t >= 0.01 * self.limit_s else None
         state = "   paused" if waiting == "paused" else ""
         return (f"  t = {t:7.1f} / {self.limit_s:g} s virtual ({pct:5.1f} %)   "
                 f"ETA {clock(eta) if eta is not None else '--:--'}   {rtf:6.1f}x real time{state}")

@@ -19,7 +19,7 @@ import pytest
 from wire.config import ConfigError, from_variables
 from wire.control import check_command
 from wire.console import ConsoleProgress
-from wire.view import Server, make_app, replay_payload
+from wire.view import PAGE, Server, make_app, replay_payload
 
 ROOT = Path(__file__).resolve().parents[1]
 TRACES = ("bus.asc", "serial.log", "events.jsonl", "sonar.csv", "trajectory.csv")
@@ -115,6 +115,31 @@ def test_replay_serves_the_run_directory_files(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "wire.view", str(tmp_path / "nothing")],
                          capture_output=True, text=True, cwd=ROOT, timeout=30)
     assert bad.returncode == 2 and bad.stderr.startswith("view: ") and len(bad.stderr.splitlines()) == 1
+
+
+def test_replay_numbers_map_nodes_as_location_map_and_says_how_many_events_it_loaded(tmp_path):
+    """A closed map's last node events are its first nodes met again (the mapping behaviour
+    numbers every landmark it meets): the replay gets location.map's numbers and which marks are
+    revisits, as trajectory.png draws them, not 0..N+2; and how many of the events it loaded."""
+    from controller.blackboard import Node
+    from controller.mapfile import location_map_bytes
+    from wire.inproc import run_inprocess
+    out = tmp_path / "run"
+    run_inprocess("wander", "empty", seed=1, until_s=3, out_dir=out)
+    (out / "location.map").write_bytes(location_map_bytes(3, [Node(1, 1, 40, 2, 30), Node(0, 2, 50, 0, 40),
+                                                              Node(1, 0, 30, 1, 50)]))
+    with open(out / "events.jsonl", "a") as fh:
+        for k, kind in enumerate(("concave", "convex", "concave", "concave", "convex")):
+            fh.write(json.dumps({"t": 1.0 + 0.3 * k, "kind": "node", "node": k, "type": kind,
+                                 "distance_to_previous": 10 * k}) + "\n")
+    data = replay_payload(out)
+    assert [(n["node"], n["type"], n["met_again"]) for n in data["nodes"]] == \
+        [("0", "concave", False), ("1", "convex", False), ("2", "concave", False),
+         ("0", "concave", True), ("1", "convex", True)]
+    n_lines = len((out / "events.jsonl").read_text().splitlines())
+    assert data["events_total"] == data["events_shown"] == n_lines
+    page = PAGE.read_text()
+    assert "info.nodes.filter" in page and "events loaded" in page       # what the page draws from
 
 
 def test_live_run_controlled_and_faulted_replays_exactly(tmp_path):

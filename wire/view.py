@@ -82,10 +82,26 @@ def replay_payload(run_dir: Path) -> dict:
                 except ValueError:
                     continue
     sensor7 = int((s.get("inputs") or {}).get("SENSOR7") or 300)
+    from world.plot import map_node, map_node_count
+    count, seen, nodes = map_node_count(run_dir), set(), []
+    for e in events:            # as trajectory.png: location.map's numbers, the closing revisits
+        if e.get("kind") == "node":                                          # met again
+            node = map_node(str(e.get("node", "")), count)
+            nodes.append({"t": e["t"], "node": node, "type": e.get("type", ""),
+                          "distance_to_previous": e.get("distance_to_previous"), "met_again": node in seen})
+            seen.add(node)
     return {"mode": "replay", **room_payload(room, sensor7),
             "summary": s, "mission": s.get("mission"), "seed": s.get("seed"),
             "trajectory": [[*p, b] for p, b in zip(run.traj, behaviours)],
-            "sonar": [[t, *d] for t, d in run.sonar], "events": events}
+            "sonar": [[t, *d] for t, d in run.sonar], "events": events, "nodes": nodes,
+            "events_total": _count_lines(ev_file), "events_shown": len(events)}
+
+
+def _count_lines(path: Path) -> int:
+    if not path.is_file():
+        return 0
+    with open(path, "rb") as fh:
+        return sum(1 for _ in fh)
 
 
 # -------------------------------------------------------------------------------------- live

@@ -20,7 +20,9 @@ Only 1-bit wires: libsigrok's VCD input (0.5.2, Debian 12) stops at the first ve
 ("Unsupported signal size"), so an 8-bit value is written as eight wires NAME0 (LSB)..NAME7;
 the shipped save file `wire/wires.gtkw` (copied beside each wires.vcd) groups the signals per
 board and combines each port's bits back into one hex vector for GTKWave. The file ends at the
-run's end (the locomotion board's last quantum), not at its last change. sigrok/PulseView read
+run's end (the locomotion board's last quantum), not at its last change; when the sonar board was
+sending a byte then, TXD carries that frame whole, so the file ends at its stop bit (serial.log's
+`end` rows; com2_SIN lacks the last quantum's bytes, which COM2 never got). sigrok/PulseView read
 it at 1 GHz; `-I vcd:downsample=1000` (1 MHz) is enough for UART decoding at 2400 baud and the
 OE pulses, `downsample=100` also shows the 500 ns write strobes.
 

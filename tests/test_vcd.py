@@ -201,6 +201,42 @@ def test_the_shipped_gtkwave_save_file_names_only_signals_of_the_run(light):
     assert groups == ["-sonar board", "-locomotion board", "-light board", "-controller"]
 
 
+def gtkwave(vcd: Path, gtkw: Path, tcl: str) -> str:
+    """GTKWave itself (Debian's, under xvfb-run: it needs a display) loading the VCD with the
+    save file and running a Tcl script; its stdout. Missing: fails in CI, skips elsewhere."""
+    if shutil.which("gtkwave") is None or shutil.which("xvfb-run") is None:
+        why = "gtkwave or xvfb-run is not installed (apt-get install gtkwave xvfb xauth)"
+        if os.environ.get("CI"):
+            pytest.fail(why + ": .ci/run should have installed them")
+        pytest.skip(why)
+    script = vcd.with_name("check.tcl")
+    script.write_text(f"catch {{\n{tcl}\n}} err\nputs \"ERR $err\"\ngtkwave::/File/Quit\n")  # always quit
+    return subprocess.run(["xvfb-run", "-a", "gtkwave", "-S", str(script), str(vcd), str(gtkw)],
+                          capture_output=True, text=True, check=True, timeout=120).stdout
+
+
+def test_gtkwave_opens_the_run_with_its_save_file_and_reads_the_values_the_vcd_has(light):
+    """Every signal of the save file displayed, the run's whole length, and at chosen times the
+    values GTKWave shows (1-bit pins and the ports it combines into hex) are the VCD's."""
+    out, w, _ = light
+    pc = bus(w, "locomotion.ppi1_PC")        # probed 1 ns after a change (not at its instant)
+    t_pc, v_pc = next((t + 1, v) for t, v in pc if t > 2_000_000_000 and v not in (0, 0xFF))
+    duty = bus(w, "locomotion.hctl_left_PWM")
+    t_duty, v_duty = next((t + 1, v) for t, v in reversed(duty) if v)
+    probes = [(0, "sonar.TXD"), (0, "locomotion.hctl_left_ALE"), (t_pc, "locomotion.ppi1_PC[7:0]"),
+              (t_duty, "locomotion.hctl_left_PWM[7:0]")]
+    tcl = [f"puts \"N [llength [gtkwave::getDisplayedSignals]] T [gtkwave::getMaxTime]\""]
+    for k, (t, name) in enumerate(probes):
+        tcl += [f"gtkwave::setMarker {t}",
+                f"puts \"V {k} [gtkwave::getTraceValueAtMarkerFromName {{{name}}}]\""]
+    lines = gtkwave(out / "wires.vcd", out / "wires.gtkw", "\n".join(tcl)).splitlines()
+    head = next(x.split() for x in lines if x.startswith("N "))
+    assert int(head[1]) == len(gtkw_signals(out / "wires.gtkw")) and int(head[3]) == UNTIL_S * 10**9
+    got = [x.split()[2] for x in lines if x.startswith("V ")]
+    assert got[:2] == ["1", "1"]                    # TXD idle, ALE high from t = 0, not x
+    assert [int(got[2], 16), int(got[3])] == [v_pc, v_duty]     # ports in hex, the duty in %
+
+
 def test_without_vcd_1_it_is_left_out_and_the_traces_are_the_same(tmp_path, light):
     out, _, _ = light
     s = run_inprocess("light", "light", seed=1, until_s=UNTIL_S, out_dir=tmp_path)

@@ -115,3 +115,17 @@ def test_the_measure_compares_maps_as_the_listing_would():
     assert not r["ok"] and r["side"] == "right"
     assert r["cause"] == ("stuck (pushing) in convex_corner_or_door; "
                           "landmark 1: convex where the room has concave")
+
+
+def test_the_tools_help_exits_0_and_bad_arguments_are_one_line_exit_2():
+    import subprocess
+    import sys
+    run = lambda *a: subprocess.run([sys.executable, "-m", *a], capture_output=True, text=True, timeout=60)
+    for argv in (("world.roomgen", "--help"), ("world.roomgen_eval", "--help")):
+        r = run(*argv)
+        assert r.returncode == 0 and r.stdout.startswith("usage: python -m world.roomgen"), r
+    for argv, says in ((("world.roomgen_eval", "--rooms", "zz"), "room seeds as N, N-M"),
+                       (("world.roomgen_eval", "--set", "far_band"), "a policy is key=value"),
+                       (("world.roomgen", "x"), "usage:")):
+        r = run(*argv)
+        assert r.returncode == 2 and "Traceback" not in r.stderr and says in r.stderr, r

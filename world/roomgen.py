@@ -343,6 +343,9 @@ def _pts(pts) -> str:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] in (["-h"], ["--help"]):
+        print("usage: python -m world.roomgen SEED [OUT.toml]\n\n" + (__doc__ or "").strip())
+        return 0
     if not argv or not argv[0].isdigit():
         sys.stderr.write("usage: python -m world.roomgen SEED [OUT.toml]\n")
         return 2

@@ -123,23 +123,34 @@ def plan(rooms: list[int], starts: int) -> list[tuple]:
 
 
 def _range(text: str) -> list[int]:
+    """"100-111" or "5,7,9-12": the room seeds (an argparse type: bad text is one line, exit 2)."""
     out = []
-    for part in text.split(","):
-        a, _, b = part.partition("-")
-        out += list(range(int(a), int(b or a) + 1))
+    try:
+        for part in text.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b or a) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: room seeds as N, N-M or a comma list") from None
     return out
+
+
+def _policy(text: str) -> tuple[str, str]:
+    key, eq, value = text.partition("=")
+    if not eq or not key:
+        raise argparse.ArgumentTypeError(f"{text!r}: a policy is key=value")
+    return key, value
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m world.roomgen_eval", description=__doc__.split("\n")[0])
-    ap.add_argument("--rooms", default="100-111", help="room seeds, e.g. 100-111 (tests use 1-99)")
+    ap.add_argument("--rooms", type=_range, default="100-111", help="room seeds, e.g. 100-111 (tests use 1-99)")
     ap.add_argument("--starts", type=int, default=3, help="random start poses per room")
     ap.add_argument("--jobs", type=int, default=1)
-    ap.add_argument("--set", action="append", default=[], help="a controller policy, key=value")
+    ap.add_argument("--set", type=_policy, action="append", default=[], help="a controller policy, key=value")
     ap.add_argument("--json", help="append every run's record here as it ends (JSON lines)")
     a = ap.parse_args(argv)
-    extra = dict(kv.split("=", 1) for kv in a.set)
-    jobs = [(r, k, pose, extra) for r, k, pose in plan(_range(a.rooms), a.starts)]
+    extra = dict(a.set)
+    jobs = [(r, k, pose, extra) for r, k, pose in plan(a.rooms, a.starts)]
     results = []
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:
         for r in ex.map(one_run, jobs):

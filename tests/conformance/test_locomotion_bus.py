@@ -22,6 +22,7 @@ R_ACT_MSB, R_ACT_MID, R_ACT_LSB = 0x12, 0x13, 0x14
 R_PRESET_MSB, R_PRESET_MID, R_PRESET_LSB = 0x15, 0x16, 0x17
 STATUS_INIT_IDLE = 0x20
 EVERY_BIT_BOTH_WAYS = (0x55, 0xAA, 0x00, 0xFF)
+PRESETS_EVERY_BIT_BOTH_WAYS = (0x965A3C, 0x69A5C3)    # distinct bytes; the second the complement
 MOTORS = pytest.mark.parametrize("motor", [L.LEFT, L.RIGHT], ids=["left", "right"])
 SIDE = {L.LEFT: "left", L.RIGHT: "right"}
 
@@ -105,14 +106,20 @@ def test_a_software_reset_ends_in_init_idle(bus, motor):
 
 @MOTORS
 def test_the_preset_loads_the_actual_position_and_r13h_clears_it(bus, motor):
+    """Two presets, each of three different bytes (a swapped byte order shows) and the second the
+    first's complement (every bit of the 24 loaded both ways: a stuck AD line shows)."""
     software_reset(bus, motor)
-    for reg, byte in ((R_PRESET_MSB, 0x01), (R_PRESET_MID, 0x02), (R_PRESET_LSB, 0x03)):
-        L.Write_To_Register(bus, motor, reg, byte)                 # R17H last: loads the counter
-    bus.wait(1_000_000)
     where = f"{SIDE[motor]} HCTL-1100 actual position R12H-R14H (R14H read first)"
-    loaded = mismatch(f"{where} after preset 01H, 02H, 03H in R15H-R17H", 0x010203, actual_position(bus, motor),
-                      "writing R17H loads R15H-R17H into the counter in Init/Idle", width=6)
-    L.Write_To_Register(bus, motor, R_ACT_MID, 0x00)               # any write to R13H clears it
-    bus.wait(1_000_000)
-    check(loaded, mismatch(f"{where} after a write to R13H", 0, actual_position(bus, motor),
-                           "any write to R13H clears the whole 24-bit actual position", width=6))
+    lines = []
+    for preset in PRESETS_EVERY_BIT_BOTH_WAYS:
+        for reg, shift in ((R_PRESET_MSB, 16), (R_PRESET_MID, 8), (R_PRESET_LSB, 0)):
+            L.Write_To_Register(bus, motor, reg, preset >> shift & 0xFF)   # R17H last: loads it
+        bus.wait(1_000_000)
+        text = ", ".join(f"{preset >> k & 0xFF:02X}H" for k in (16, 8, 0))
+        lines.append(mismatch(f"{where} after preset {text} in R15H-R17H", preset, actual_position(bus, motor),
+                              "writing R17H loads R15H-R17H into the counter in Init/Idle", width=6))
+        L.Write_To_Register(bus, motor, R_ACT_MID, 0x00)           # any write to R13H clears it
+        bus.wait(1_000_000)
+        lines.append(mismatch(f"{where} after a write to R13H", 0, actual_position(bus, motor),
+                              "any write to R13H clears the whole 24-bit actual position", width=6))
+    check(*lines)

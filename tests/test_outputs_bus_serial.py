@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -199,6 +200,21 @@ def test_summary_records_the_inputs_and_a_command_that_repeats_the_run(tmp_path)
     assert r.returncode == 0, r.stderr
     s2 = json.loads((again / "summary.json").read_text())
     assert s2["digests"] == s["digests"] and s2["inputs"] == s["inputs"]
+
+
+def test_a_room_file_given_relative_is_recorded_absolute_so_the_run_reads_from_anywhere(tmp_path):
+    """ROOM=tests/long_wall.toml: summary.json's room_source and repeat name the file absolutely
+    (as FAULTS, MAP, PROGRAM), so world.snapshot run from another directory finds the room."""
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=cruise", "ROOM=tests/long_wall.toml",
+                        "UNTIL=0.3", f"OUT={out}"], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    s = json.loads((out / "summary.json").read_text())
+    room = str(ROOT / "tests" / "long_wall.toml")
+    assert s["room_source"] == s["inputs"]["ROOM"] == room and f"ROOM={room} " in s["repeat"]
+    r = subprocess.run([sys.executable, "-m", "world.snapshot", str(out), "0.2"], cwd=tmp_path,
+                       capture_output=True, text=True, timeout=60, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 0 and (out / "sonar-0.2.png").exists(), r.stderr
 
 
 def test_equal_runs_in_different_directories_have_equal_digests(tmp_path):

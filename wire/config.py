@@ -265,7 +265,7 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
             raise ConfigError(f"MISSION={_q(v['MISSION'])}: unknown mission (one of {', '.join(MISSIONS)})")
         cfg.mission = v["MISSION"]
     if v.get("ROOM"):
-        cfg.room = v["ROOM"]
+        cfg.room = _room_source(v["ROOM"])
     if v.get("SEED"):
         cfg.seed = integer("SEED", v["SEED"], 0, SEED_MAX)
     if v.get("UNTIL"):
@@ -320,6 +320,15 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
 
 
 CONTROLLERS = ("python", "c", "external")
+def _room_source(text: str) -> str:
+    """ROOM: a shipped room's name as given; a room file as an absolute path (as FAULTS, MAP and
+    PROGRAM), so summary.json's room_source and repeat work from any directory (snapshot, view)."""
+    path = Path(text)
+    if (path.suffix or path.exists()) and path.is_file():
+        return str(path.resolve())
+    return text
+
+
 DEFAULT_C_PROGRAM = str(Path(__file__).resolve().parent.parent / "controller" / "c" / "thesis")
 
 

@@ -51,3 +51,20 @@ def test_only_the_device_aimed_at_is_checked():
     assert "9 skipped" in r.stdout and "not aimed at: only --sonar-port given" in r.stdout
     r = kit(str(KIT / "test_sonar_stream.py"), "--bus=/nonexistent/bus.sock")
     assert r.returncode == 0 and "4 skipped" in r.stdout and "not aimed at: only --bus given" in r.stdout, r.stdout
+
+
+def test_a_stuck_ad_line_of_the_right_chip_fails_its_round_trip_and_its_preset(tmp_path):
+    """PB7 held at 0 (the right chip's D7): the round trip with AAH/FFH and the preset, which
+    loads 965A3CH and its complement (01H 02H 03H never set D7), both fail, each bit named."""
+    p, sock = serve_locomotion(tmp_path, '[[fault]]\nid = "pb7"\nwire = "ppi1-portb"\nkind = "stuck-bit"\n'
+                                         'bit = 7\nvalue = 0\n')
+    try:
+        r = kit(str(KIT / "test_locomotion_bus.py"), f"--bus={sock}", "-k", "right and (reads_back or preset)")
+    finally:
+        p.terminate()
+        p.wait(timeout=10)
+    out = r.stdout
+    assert r.returncode == 1 and "2 failed" in out, out
+    assert ("right HCTL-1100 actual position R12H-R14H (R14H read first) after preset 96H, 5AH, 3CH in "
+            "R15H-R17H: expected 0x965A3C, got 0x165A3C (D23 reads 0)") in out, out
+    assert "after preset 69H, A5H, C3H in R15H-R17H: expected 0x69A5C3, got 0x692543 (D7 reads 0, D15 reads 0)" in out

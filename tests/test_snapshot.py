@@ -73,6 +73,7 @@ def test_two_moments_a_microsecond_apart_are_two_pictures_each_saying_its_time(r
     at, before = times[2], round(times[2] - 2e-6, 6)
     a, b = snapshot(run, before), snapshot(run, at)
     assert a != b and a.exists() and b.exists() and float(b.name[6:-4]) == at
+    assert f"pose at {int(at * 10) / 10:.1f} s; t = " in title(b)   # the trajectory row drawn
     for png, t, packet in ((a, before, times[1]), (b, at, at)):
         got = re.search(r"t = (\S+) s: packet accepted at (\S+) s \((\S+) s old\)", title(png))
         assert [float(x) for x in got.groups()] == [t, packet, round(t - packet, 9)], title(png)

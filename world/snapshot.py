@@ -1,7 +1,7 @@
 """What each sonar saw at chosen moments of a run: `python -m world.snapshot RUN_DIR T [T ...]`.
 
 For each virtual time T (seconds) it takes the robot's true pose from `trajectory.csv` (the last
-row at or before T) and the last packet the controller had accepted at or before T from
+row at or before T, rows every 0.1 s: the title says the row's time) and the last packet the controller had accepted at or before T from
 `sonar.csv`, and draws the nine beams and their readings over the room (`sonar-<T>.png` in the
 run directory, T to the ns as given: 2.61 and 2.610002 are two files). The title gives T, the
 packet's acceptance time and its age (T minus that time), each to the digits it has;
@@ -56,8 +56,14 @@ class Run:
         self.t0, self.t1 = self.traj[0][0], self.traj[-1][0]
 
     def pose_at(self, t: float) -> tuple[float, float, float]:
-        k = bisect.bisect_right([p[0] for p in self.traj], t) - 1
-        return self.traj[max(k, 0)][1:]
+        return self.traj[self._row_at(t)][1:]
+
+    def pose_time(self, t: float) -> float:
+        """The time of the trajectory.csv row pose_at(t) takes (every 0.1 s, and the run's end)."""
+        return self.traj[self._row_at(t)][0]
+
+    def _row_at(self, t: float) -> int:
+        return max(bisect.bisect_right([p[0] for p in self.traj], t) - 1, 0)
 
     def packet_at(self, t: float) -> tuple[float, list[int]] | None:
         """The last packet accepted at or before t; None before the first."""
@@ -93,7 +99,8 @@ def snapshot(run_dir: Path, t: float) -> Path:
     packet = run.packet_at(t)
     out = run.dir / f"sonar-{seconds(t, 0)}.png"     # one file per distinct T (not T:g's 6 digits)
     plot_sonar(room, run.pose_at(t), packet[1] if packet else None, str(out),
-               sensor7_deg=run.summary.get("sensor7", 300), note=describe(t, packet))
+               sensor7_deg=run.summary.get("sensor7", 300),
+               note=f"pose at {seconds(run.pose_time(t), 1)} s; {describe(t, packet)}")
     return out
 
 

@@ -267,6 +267,7 @@ def test_the_map_tables_columns_line_up_under_their_headers(capsys):
     lines = [x for x in capsys.readouterr().out.splitlines() if x.strip()]
     head, rows = lines[0], lines[1:]
     assert "thesis Fig. 81 (6.3.3) type" in head and len(rows) == 6
+    assert [r.split()[0] for r in rows] == [str(k) for k in range(6)]   # 0-based, as location.map
     spans, pos = [], 0
     for name in ("node", "robot type", "robot in", "thesis Fig. 81 (6.3.3) type", "in", "true edge in"):
         pos = head.index(name, pos) + len(name)

@@ -129,6 +129,27 @@ def fig81_map(tmp_path_factory):
     return {"summary": s, "dir": out, "where": where}
 
 
+def test_the_whole_map_mission_in_five_processes_gives_the_one_process_bytes(fig81_map, tmp_path):
+    """The map closes at 215.715 s by the controller's result, after the world has already ticked
+    the sonar board for the next quantum (it is ticked up to one ahead): the five processes still
+    leave the in-process run's bytes. (What the board ran there changed no trace in this run;
+    tests/test_sonar_lookahead.py holds the drop of such a quantum's events, pins and counts.)"""
+    import subprocess
+    import sys
+    from pathlib import Path
+    out = tmp_path / "five"
+    r = subprocess.run([sys.executable, "-m", "wire.sim", "MISSION=map", "ROOM=thesis-fig81", "SEED=1",
+                        "UNTIL=400", f"OUT={out}"], cwd=Path(__file__).resolve().parents[1],
+                       capture_output=True, text=True, timeout=600)
+    assert r.returncode == 0, r.stderr
+    one = fig81_map["dir"]
+    for name in ("bus.asc", "serial.log", "sonar.csv", "trajectory.csv", "nodes.txt", "location.map"):
+        assert (out / name).read_bytes() == (one / name).read_bytes(), name
+    events = [line for line in (out / "events.jsonl").read_text().splitlines()
+              if '"kind":"process"' not in line]
+    assert events == (one / "events.jsonl").read_text().splitlines()
+
+
 def test_mapping_fig81_seed1_closes_six_nodes_in_the_listing_formats(fig81_map):
     """Six nodes from landmark 1, Concave, Convex, Concave x4, in nodes.txt's fprintf format and a
     location.map of int + 6 x 14-byte structs decoding to the same nodes; every leg within the

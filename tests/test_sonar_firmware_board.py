@@ -74,15 +74,17 @@ def test_measured_timing_against_the_model_estimate(both):
 
 def test_skipping_polling_loops_gives_the_stepped_timeline():
     """The same pins (INIT, BINH, ECHO, gates) at the same ns and the same bytes at the same ns,
-    with every instruction dispatched one by one and with the fast paths (polling loops worked
-    out, straight-line blocks in one call)."""
+    with every instruction dispatched one by one and with the Python core's fast paths (polling
+    loops worked out, straight-line blocks in one call); the compiled core too, when it builds."""
     until = 450 * MS                                            # one whole packet
-    skip = run(SonarFirmwareBoard, until)
+    skip = run(SonarFirmwareBoard, until, core="python")
     step = run(SonarFirmwareBoard, until, skip_polling=False)
     assert skip[1] == step[1] and len(packets(skip[1])) == 1
     assert skip[2] == step[2] and len(skip[2]) > 30
     assert skip[0].core.cycles == step[0].core.cycles
     assert skip[0].stats()["skipped_cycles"] > 0.9 * skip[0].core.cycles
+    fast = run(SonarFirmwareBoard, until)                       # the default: compiled if it builds
+    assert fast[1] == step[1] and fast[2] == step[2] and fast[0].core.cycles == step[0].core.cycles
 
 
 def test_a_module_that_never_echoes_stalls_the_board_as_the_listing_would():

@@ -32,7 +32,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from emulators.boards.sonar import GROUPS, MODULES, PACKET_LEN, _parse_pin, sonar_section
-from emulators.chips.mcs51 import FAULT, IDLE, LIMIT, NEVER, OUTPUT, AT89C55, load_hex
+from emulators.chips.mcs51 import FAULT, IDLE, LIMIT, NEVER, OUTPUT, load_hex
+from emulators.chips.mcs51.compiled import make_core
 from emulators.chips.polaroid6500 import Polaroid6500
 
 WIRE = "sonar-firmware"
@@ -47,7 +48,8 @@ class SonarFirmwareBoard:
     receives each byte on the line (start time ns, byte, bit time ns)."""
 
     def __init__(self, sched, events, ping, tx, platform: dict | None = None, *, image=None,
-                 on_pin=None, module_options: dict | None = None, skip_polling: bool = True):
+                 on_pin=None, module_options: dict | None = None, skip_polling: bool = True,
+                 core: str | None = None):
         self.sched = sched
         self.events = events
         self.ping = ping
@@ -56,9 +58,9 @@ class SonarFirmwareBoard:
         self._load_wiring(platform)
         self.image_path = Path(image) if isinstance(image, (str, Path)) else DEFAULT_IMAGE
         program = load_hex(self.image_path) if image is None or isinstance(image, (str, Path)) else image
-        # skip_polling=False: every instruction dispatched one by one (no skipping, no blocks)
-        self.core = AT89C55(program, protocol=self._core_event, skip_polling=skip_polling,
-                            blocks=skip_polling)
+        # the compiled core (compiled.py) unless `core`/MCS51_CORE say python or it cannot be
+        # built; skip_polling=False: the Python core, every instruction dispatched one by one
+        self.core = make_core(program, core=core, protocol=self._core_event, skip_polling=skip_polling)
         self.core.on_tx = self._frame
         self._ns_num, self._ns_den = CLOCKS_PER_CYCLE * NS_PER_S, self.crystal_hz
         opts = module_options or {}

@@ -428,7 +428,7 @@ class AT89C55:
                     self.pc, self.cycles = pc, cyc
                     return LIMIT
                 cyc += n
-                self.cycles = cyc
+                self.pc, self.cycles = pc, cyc           # events name the instruction's pc
                 npc = H[op](pc)
             if self._attn:
                 self._attn = False

@@ -187,6 +187,7 @@ def test_the_sonar_board_is_the_same_on_both_cores(boards):
     assert pp == cp and len(pp) > 400
     assert pe == ce
     assert pb.snapshot() == cb.snapshot()
+    assert cb.stats()["skipped_cycles"] > 0.2 * cb.core.cycles      # pure polls worked out in C
 
 
 def test_a_stalled_and_a_faulting_board_are_the_same_on_both_cores(tmp_path):

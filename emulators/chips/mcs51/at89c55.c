@@ -11,9 +11,11 @@
  * Python: they are queued in the struct and mcs51_run() returns (OUTPUT, EVENT) at the end of the
  * instruction that made them; the wrapper hands them on as the Python core would.
  *
- * No polling-loop skip: stepping every instruction in C costs less than the skip's probes in
- * Python. With no limit (NEVER) a pure polling loop that nothing can end is recognised (the rule
- * of polling.py's "pure poll") and the run returns IDLE instead of spinning.
+ * Polling loops: a pure poll (polling.py's rule: an iteration that leaves the state as it found it
+ * and reads no timer count) is worked out to the end of its window, without a copy of the state:
+ * the iteration is watched as it runs and compared at the head. With no bound at all it is IDLE.
+ * Loops that read a timer (polling.py's bisection, which assumes the exit monotone in time) are
+ * stepped: in C that costs little, and it needs no assumption.
  */
 #include <stdint.h>
 #include <string.h>
@@ -32,6 +34,7 @@ typedef struct {
     uint8_t tl[2];
     uint8_t th[2];
     int32_t gate_pins[2];
+    int32_t config;               /* timers: modes and run bits, -1 after TMOD/TCON/a gate pin changed */
     int64_t synced;               /* timers: registers current as of this cycle */
     int64_t t1_overflows;
     int64_t ti_at;                /* uart: cycle the frame in flight sets TI */
@@ -68,8 +71,11 @@ typedef struct {
     int32_t repeats;
     int32_t watching;
     int64_t watch_marks;
+    int64_t skipped_cycles;       /* cycles of pure polls worked out instead of stepped */
+    int64_t skips;
     uint8_t snap_ram[256];
     uint8_t snap_sfr[256];
+    uint8_t fails[65539];         /* by loop head: failed checks (255: reads a timer, never pure) */
 } mcs51_t;
 
 void mcs51_reset(mcs51_t *s);
@@ -194,11 +200,21 @@ static void advance(mcs51_t *s, int x, int64_t n) {
     if (x == 1) s->t1_overflows += ov;
 }
 
+/* timers.py's _configure: which counters run and how, cached until TMOD, TCON or a gate pin is
+ * written (timers_changed) */
+static int configure(mcs51_t *s) {
+    s->config = mode(s, 0) | mode(s, 1) << 2 | counts_cycles(s, 0) << 4 | counts_cycles(s, 1) << 5;
+    return s->config;
+}
+
+static void timers_changed(mcs51_t *s) { s->config = -1; }
+
 static void timers_sync(mcs51_t *s, int64_t cycle) {
     int64_t n = cycle - s->synced;
     if (n <= 0) return;
     s->synced = cycle;
-    int mode0 = mode(s, 0), mode1 = mode(s, 1), run0 = counts_cycles(s, 0), run1 = counts_cycles(s, 1);
+    int cfg = s->config >= 0 ? s->config : configure(s);
+    int mode0 = cfg & 3, mode1 = (cfg >> 2) & 3, run0 = (cfg >> 4) & 1, run1 = (cfg >> 5) & 1;
     if (mode0 == 3) {
         if (run0) advance8(s, 0, n, TF0, 0);
         if (s->sfr[TCON] & TR1) {
@@ -307,6 +323,7 @@ void mcs51_sync(mcs51_t *s) { sync_all(s); }
 static void irq_changed(mcs51_t *s, int hold) {
     s->irq_at = hold ? s->cycles + 1 : 0;
     s->attn = 1;
+    s->marks++;
 }
 
 static const int INT_ENABLE[5] = {0x01, 0x02, 0x04, 0x08, 0x10};
@@ -438,6 +455,7 @@ static void wr(mcs51_t *s, int a, int v) {
         else if (a == TH0) s->th[0] = (uint8_t)v;
         else if (a == TH1) s->th[1] = (uint8_t)v;
         else sfr[a] = (uint8_t)v;
+        if (a == TCON || a == TMOD) timers_changed(s);
         irq_changed(s, a == IE || a == IP);
         return;
     case SBUF:
@@ -714,6 +732,7 @@ static int execute(mcs51_t *s, int pc, int op) {
 void mcs51_set_pin(mcs51_t *s, int port, int bit, int level) {
     int mask = 1 << bit, old = s->external[port] & mask, nw = level ? mask : 0;
     if (old == nw) return;
+    s->watching = 0;                     /* a loop watched under the old level proves nothing now */
     timers_sync(s, s->cycles);
     s->external[port] = (uint8_t)((s->external[port] & ~mask) | nw);
     if (port != 3) return;
@@ -721,6 +740,7 @@ void mcs51_set_pin(mcs51_t *s, int port, int bit, int level) {
     if (bit == 2 || bit == 3) {
         int x = bit - 2, it = x == 0 ? IT0 : IT1, ie = x == 0 ? IE0F : IE1F;
         s->gate_pins[x] = pin;
+        timers_changed(s);
         if (s->sfr[TCON] & it) {
             if (!pin && old) s->sfr[TCON] |= ie;
         } else {
@@ -741,44 +761,74 @@ void mcs51_reset(mcs51_t *s) {
     s->pc = 0; s->cycles = 0; s->rb = 0;
     s->tl[0] = s->tl[1] = s->th[0] = s->th[1] = 0;
     s->synced = 0; s->t1_overflows = 0; s->gate_pins[0] = s->gate_pins[1] = 1;
+    timers_changed(s);
     s->ti_at = NEVER; s->busy_until = 0; s->frames = 0;
     s->nlevels = 0; s->irq_at = NEVER; s->attn = s->sent = 0;
     s->halted = 0; s->halt_pc = 0;
     s->n_out = s->n_tx = s->n_ev = 0;
     s->reads = 0; s->head = -1; s->length = -1; s->repeats = 0; s->watching = 0;
+    s->skipped_cycles = s->skips = 0;
+    memset(s->fails, 0, sizeof s->fails);
 }
 
-/* polling.py's pure poll with no bound: the iteration since the watch began came back with the
- * state as it found it, read no timer count, touched nothing outside, and nothing it can see
- * (an interrupt check, TI, an overflow of a timer whose TF it reads while 0) will ever change. */
-static int idle_now(mcs51_t *s) {
+/* polling.py's "pure poll": the iteration since the watch began came back to the head after the
+ * same number of cycles with the state as it found it, read no timer count and touched nothing
+ * outside (no port or SBUF or MOVX write, no event, no interrupt bookkeeping). Until something it
+ * can see changes, every further iteration does the same. */
+static int pure_again(mcs51_t *s) {
     if (s->marks != s->watch_marks || (s->reads & 3)) return 0;
     sync_all(s);                         /* a TI or TF due by now is a change of state */
     s->sfr[PSW] = (uint8_t)((s->sfr[PSW] & 0xFE) | parity(s->sfr[ACC]));
-    if (memcmp(s->ram, s->snap_ram, 256) || memcmp(s->sfr, s->snap_sfr, 256)) return 0;
-    if (s->irq_at < NEVER || s->ti_at < NEVER) return 0;
-    for (int x = 0; x < 2; x++) {
-        int tf = x == 0 ? TF0 : TF1;
-        if (((s->reads & (1 << x)) || ((s->reads & 4) && !(s->sfr[TCON] & tf))) && next_overflow(s, x) < NEVER)
-            return 0;
-    }
-    return 1;
+    return !memcmp(s->ram, s->snap_ram, 256) && !memcmp(s->sfr, s->snap_sfr, 256);
 }
 
-/* A backward jump from pc to npc at cycle cyc with no limit: 1 if the loop is idle. */
-static int backward(mcs51_t *s, int npc, int64_t cyc) {
-    if (s->watching && npc == s->head && cyc - s->head_cycle == s->length) {
-        if (idle_now(s)) return 1;
+/* The first cycle at which something a pure poll can see may change (polling.py's window): the
+ * run's limit (the board's next event: a pin), the next interrupt check, TI, and the overflow of
+ * a timer whose TF it reads while 0. */
+static int64_t window(mcs51_t *s, int64_t limit) {
+    int64_t end = limit < s->irq_at ? limit : s->irq_at;
+    if (s->ti_at < end) end = s->ti_at;
+    for (int x = 0; x < 2; x++) {
+        int tf = x == 0 ? TF0 : TF1;
+        if ((s->reads & 4) && !(s->sfr[TCON] & tf)) {
+            int64_t t = next_overflow(s, x);
+            if (t < end) end = t;
+        }
+    }
+    return end;
+}
+
+/* After a backward jump to `npc` at cycle *cyc: watch the loop (its third time round with the
+ * same period), then at the end of the watched iteration, if it was a pure poll, move the core
+ * over the K whole iterations that end before the window closes: K * L cycles, the state as it is
+ * (exactly what stepping them would leave). Returns 1 if nothing can ever end it (IDLE). */
+static int backward(mcs51_t *s, int npc, int64_t *cyc, int64_t limit) {
+    if (s->watching && npc == s->head && *cyc - s->head_cycle == s->length) {
+        if (pure_again(s)) {
+            int64_t end = window(s, limit);
+            if (end >= NEVER) return 1;
+            int64_t k = (end - 1 - *cyc) / s->length;
+            if (k > 0) {
+                *cyc += k * s->length;
+                s->cycles = *cyc;
+                s->skipped_cycles += k * s->length;
+                s->skips++;
+            }
+            s->head_cycle = *cyc;
+            s->fails[npc] = 0;
+            return 0;                     /* still watching: the next iteration is the same */
+        }
+        if (s->fails[npc] < 255) s->fails[npc] = (s->reads & 3) ? 255 : s->fails[npc] + 1;
     }
     s->watching = 0;
     if (npc != s->head) {
-        s->head = npc; s->head_cycle = cyc; s->length = -1; s->repeats = 0;
+        s->head = npc; s->head_cycle = *cyc; s->length = -1; s->repeats = 0;
         return 0;
     }
-    int64_t length = cyc - s->head_cycle;
-    s->head_cycle = cyc;
+    int64_t length = *cyc - s->head_cycle;
+    s->head_cycle = *cyc;
     if (length != s->length) { s->length = length; s->repeats = 0; return 0; }
-    if (++s->repeats >= 2) {
+    if (++s->repeats >= 2 && s->fails[npc] < 8) {
         sync_all(s);                     /* lazy flags (TI, TF) made current first */
         s->sfr[PSW] = (uint8_t)((s->sfr[PSW] & 0xFE) | parity(s->sfr[ACC]));
         memcpy(s->snap_ram, s->ram, 256);
@@ -794,7 +844,6 @@ static int backward(mcs51_t *s, int npc, int64_t cyc) {
 int mcs51_run(mcs51_t *s, int64_t limit) {
     if (s->halted) return R_FAULT;
     int64_t stop = s->cycles + CHUNK < limit ? s->cycles + CHUNK : limit;
-    int unbounded = limit >= NEVER;
     int pc = s->pc;
     int64_t cyc = s->cycles;
     for (;;) {
@@ -820,7 +869,7 @@ int mcs51_run(mcs51_t *s, int64_t limit) {
             if (s->n_out || s->stale_outputs || s->sent) { s->sent = 0; return R_OUTPUT; }
         }
         if (s->n_ev) { s->pc = npc; return R_EVENT; }
-        if (npc <= pc && unbounded && backward(s, npc, cyc)) {
+        if (npc <= pc && backward(s, npc, &cyc, limit)) {
             s->pc = npc;
             return R_IDLE;
         }

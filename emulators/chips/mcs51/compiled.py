@@ -26,6 +26,7 @@ from emulators.chips.mcs51.sfr import ACC, P0, PSW, SP
 
 SOURCE = Path(__file__).with_name("at89c55.c")
 BUILD = Path(__file__).resolve().parents[3] / "build" / "mcs51"
+CFLAGS = ("-O2", "-shared", "-fPIC", "-std=gnu11")
 CHOICES = ("python", "compiled")
 R_LIMIT, R_OUTPUT, R_IDLE, R_FAULT, R_EVENT, R_CHUNK = range(6)
 VERDICT = {R_LIMIT: LIMIT, R_OUTPUT: OUTPUT, R_IDLE: IDLE, R_FAULT: FAULT}
@@ -42,7 +43,7 @@ class CoreUnavailable(Exception):
 
 def _build(text: str) -> Path:
     """The shared library of this source, compiled if not there yet (two processes: in turn)."""
-    digest = hashlib.sha1(text.encode()).hexdigest()[:12]
+    digest = hashlib.sha1(" ".join(CFLAGS).encode() + text.encode()).hexdigest()[:12]
     lib = BUILD / f"at89c55-{digest}.so"
     if lib.exists():
         return lib
@@ -55,7 +56,7 @@ def _build(text: str) -> Path:
         if lib.exists():
             return lib
         tmp = lib.with_suffix(f".{os.getpid()}.tmp")
-        done = subprocess.run([cc, "-O2", "-shared", "-fPIC", "-std=gnu11", "-o", str(tmp), str(SOURCE)],
+        done = subprocess.run([cc, "-O3", "-shared", "-fPIC", "-std=gnu11", "-o", str(tmp), str(SOURCE)],
                               capture_output=True, text=True)
         if done.returncode != 0:
             tmp.unlink(missing_ok=True)
@@ -125,11 +126,15 @@ def make_core(image, *, core: str | None = None, protocol=None, skip_polling: bo
     return AT89C55(image, protocol=protocol)
 
 
+class _Counts:
+    def __init__(self, counts: dict):
+        self.counts = counts
+
+
 class CompiledAT89C55:
     """core.AT89C55's interface (run, step, set_pin, reset, snapshot, outputs, on_tx, halted, pc,
-    cycles, ram, sfr) on the C core. No polling-loop skip (`skipper` is None): C steps faster."""
+    cycles, ram, sfr, skipper.counts) on the C core."""
 
-    skipper = None
     xram = None
 
     def __init__(self, image, *, protocol=None):
@@ -160,6 +165,11 @@ class CompiledAT89C55:
         self._lib.mcs51_reset(self._s)
         self.outputs: list[tuple[int, int, int]] = []
         self.halted: tuple[str, int] | None = None
+
+    @property
+    def skipper(self):
+        """The pure polls worked out (polling.py's counts; no probes: the C watches instead)."""
+        return _Counts({"skips": self._s.skips, "skipped_cycles": self._s.skipped_cycles, "probes": 0})
 
     pc = property(lambda self: self._s.pc, lambda self, v: setattr(self._s, "pc", v))
     cycles = property(lambda self: self._s.cycles, lambda self, v: setattr(self._s, "cycles", v))

@@ -243,3 +243,13 @@ def test_without_a_compiler_the_python_core_runs_and_one_line_says_so(tmp_path, 
     monkeypatch.setenv("MCS51_CORE", "fast")
     with pytest.raises(ValueError, match="MCS51_CORE='fast': must be python or compiled"):
         compiled.make_core({0: 0x00})
+
+
+def test_mcs51_core_is_checked_before_a_firmware_run(monkeypatch):
+    from wire.config import ConfigError, from_variables
+    monkeypatch.setenv("MCS51_CORE", "fast")
+    with pytest.raises(ConfigError, match="MCS51_CORE='fast': must be python or compiled"):
+        from_variables({"SONAR": "firmware"})
+    assert from_variables({}).sonar == "model"                       # the model runs no core
+    monkeypatch.setenv("MCS51_CORE", "compiled")
+    assert from_variables({"SONAR": "firmware"}).sonar == "firmware"  # it builds here

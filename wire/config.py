@@ -316,6 +316,8 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
         if v.get(name):
             setattr(cfg, name.lower(), _switch(name, v[name]))
     _sonar(cfg, v.get("SONAR"), v.get("SONAR_IMAGE"))
+    if cfg.sonar == "firmware":
+        _mcs51_core()
     return cfg
 
 
@@ -375,6 +377,20 @@ def _sonar(cfg: RunConfig, board: str | None, image: str | None) -> None:
         raise ConfigError(f"SONAR_IMAGE={_q(image)}: {exc}") from None
     cfg.sonar = "firmware"
     cfg.sonar_image = str(Path(image).resolve())
+
+
+def _mcs51_core() -> None:
+    """MCS51_CORE (environment): python or compiled; the compiled AT89C55 core is built now, once,
+    before any process starts (MCS51_CORE=compiled and it cannot be: one line, exit 2)."""
+    from emulators.chips.mcs51 import compiled
+    try:
+        want = compiled.choice()
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if want != "python":
+        why = compiled.available()
+        if why is not None and want == "compiled":
+            raise ConfigError(f"MCS51_CORE=compiled: {why}")
 
 
 def _map(text: str) -> str:

@@ -50,20 +50,25 @@ def _build(text: str) -> Path:
     cc = os.environ.get("CC") or "gcc"
     if shutil.which(cc) is None:
         raise CoreUnavailable(f"no C compiler ({cc} not found: apt-get install gcc)")
-    BUILD.mkdir(parents=True, exist_ok=True)
-    with open(BUILD / ".lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if lib.exists():
-            return lib
-        tmp = lib.with_suffix(f".{os.getpid()}.tmp")
-        done = subprocess.run([cc, "-O3", "-shared", "-fPIC", "-std=gnu11", "-o", str(tmp), str(SOURCE)],
-                              capture_output=True, text=True)
-        if done.returncode != 0:
-            tmp.unlink(missing_ok=True)
-            first = (done.stderr.strip().splitlines() or ["?"])[0]
-            raise CoreUnavailable(f"{SOURCE.name} does not compile with {cc}: {first}")
-        os.replace(tmp, lib)
+    try:
+        BUILD.mkdir(parents=True, exist_ok=True)
+        with open(BUILD / ".lock", "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if not lib.exists():
+                _compile(cc, lib)
+    except OSError as exc:
+        raise CoreUnavailable(f"cannot build in {BUILD}: {exc.strerror or exc}") from None
     return lib
+
+
+def _compile(cc: str, lib: Path) -> None:
+    tmp = lib.with_suffix(f".{os.getpid()}.tmp")
+    done = subprocess.run([cc, *CFLAGS, "-o", str(tmp), str(SOURCE)], capture_output=True, text=True)
+    if done.returncode != 0:
+        tmp.unlink(missing_ok=True)
+        first = (done.stderr.strip().splitlines() or ["?"])[0]
+        raise CoreUnavailable(f"{SOURCE.name} does not compile with {cc}: {first}")
+    os.replace(tmp, lib)
 
 
 def _load() -> tuple:
@@ -81,7 +86,10 @@ def _load() -> tuple:
         cdef = text.split("/* CDEF-BEGIN */", 1)[1].split("/* CDEF-END */", 1)[0]
         ffi = FFI()
         ffi.cdef(cdef)
-        lib = ffi.dlopen(str(_build(text)))
+        try:
+            lib = ffi.dlopen(str(_build(text)))
+        except OSError as exc:
+            raise CoreUnavailable(f"cannot load the built core: {exc}") from None
     except CoreUnavailable as e:
         _why_not = str(e)
         raise

@@ -3,8 +3,9 @@ interface, for speed. The Python core stays the reference (tests/test_at89c55_co
 both and compares them exactly).
 
 Built on first use with the C compiler ($CC, else gcc) into build/mcs51/, one shared library per
-version of the source (its hash in the name), and loaded through cffi's ABI mode (no Python
-headers needed). `available()` says why not, when it cannot be: no compiler, no cffi, a failed
+version of the source and flags (their hash in the name) beside a cffi module generated from the
+source's CDEF part (cffi's out-of-line ABI mode: no Python headers needed, and loading parses no
+C, ~1 ms). `available()` says why not, when it cannot be: no compiler, no cffi, a failed
 build; `make_core` then gives the Python core and one line on stderr says so.
 
 `MCS51_CORE=python` picks the Python core (for comparing, debugging); `compiled` insists on the
@@ -12,8 +13,11 @@ compiled one (an error if it cannot be built); unset: compiled when it can be.
 """
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import hashlib
+import importlib.util
+import io
 import os
 import shutil
 import subprocess
@@ -41,12 +45,17 @@ class CoreUnavailable(Exception):
     pass
 
 
-def _build(text: str) -> Path:
-    """The shared library of this source, compiled if not there yet (two processes: in turn)."""
+def _cdef(text: str) -> str:
+    return text.split("/* CDEF-BEGIN */", 1)[1].split("/* CDEF-END */", 1)[0]
+
+
+def _build(text: str) -> tuple[Path, Path]:
+    """The shared library of this source and its cffi module (the struct and functions declared,
+    so that loading needs no C parsing), built if not there yet (two processes: in turn)."""
     digest = hashlib.sha1(" ".join(CFLAGS).encode() + text.encode()).hexdigest()[:12]
-    lib = BUILD / f"at89c55-{digest}.so"
-    if lib.exists():
-        return lib
+    lib, mod = BUILD / f"at89c55-{digest}.so", BUILD / f"at89c55_{digest}_ffi.py"
+    if lib.exists() and mod.exists():
+        return lib, mod
     cc = os.environ.get("CC") or "gcc"
     if shutil.which(cc) is None:
         raise CoreUnavailable(f"no C compiler ({cc} not found: apt-get install gcc)")
@@ -56,9 +65,11 @@ def _build(text: str) -> Path:
             fcntl.flock(lock, fcntl.LOCK_EX)
             if not lib.exists():
                 _compile(cc, lib)
+            if not mod.exists():
+                _emit(text, mod)
     except OSError as exc:
         raise CoreUnavailable(f"cannot build in {BUILD}: {exc.strerror or exc}") from None
-    return lib
+    return lib, mod
 
 
 def _compile(cc: str, lib: Path) -> None:
@@ -71,6 +82,18 @@ def _compile(cc: str, lib: Path) -> None:
     os.replace(tmp, lib)
 
 
+def _emit(text: str, mod: Path) -> None:
+    """cffi's out-of-line ABI module for the CDEF part of the source."""
+    from cffi import FFI
+    builder = FFI()
+    builder.cdef(_cdef(text))
+    builder.set_source("_at89c55_ffi", None)
+    tmp = mod.with_suffix(f".{os.getpid()}.tmp")
+    with contextlib.redirect_stdout(io.StringIO()):      # cffi says "generating ..."
+        builder.emit_python_code(str(tmp))
+    os.replace(tmp, mod)
+
+
 def _load() -> tuple:
     global _loaded, _why_not
     if _loaded is not None:
@@ -79,16 +102,17 @@ def _load() -> tuple:
         raise CoreUnavailable(_why_not)
     try:
         try:
-            from cffi import FFI
+            import _cffi_backend  # noqa: F401  (cffi's C part: what the built module needs)
         except ImportError:
             raise CoreUnavailable("cffi is not installed (pip install cffi)") from None
-        text = SOURCE.read_text()
-        cdef = text.split("/* CDEF-BEGIN */", 1)[1].split("/* CDEF-END */", 1)[0]
-        ffi = FFI()
-        ffi.cdef(cdef)
+        lib_path, mod_path = _build(SOURCE.read_text())
         try:
-            lib = ffi.dlopen(str(_build(text)))
-        except OSError as exc:
+            spec = importlib.util.spec_from_file_location("_at89c55_ffi", mod_path)
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+            ffi = module.ffi
+            lib = ffi.dlopen(str(lib_path))
+        except (OSError, ImportError, AttributeError) as exc:
             raise CoreUnavailable(f"cannot load the built core: {exc}") from None
     except CoreUnavailable as e:
         _why_not = str(e)

@@ -138,12 +138,9 @@ static int implemented(int a) {
     }
 }
 
-static int plain(int a) {
-    switch (a) {
-    case SP: case DPL: case DPH: case 0xC8: case 0xC9: case 0xCA: case 0xCB: case 0xCC: case 0xCD:
-    case ACC: case B: return 1;
-    default: return 0;
-    }
+static inline int plain(int a) {      /* SP DPL DPH, T2CON..TH2, ACC, B: one bit each */
+    static const uint8_t PLAIN[32] = {[0x10] = 0x0E, [0x19] = 0x3F, [0x1C] = 0x01, [0x1E] = 0x01};
+    return (PLAIN[a >> 3] >> (a & 7)) & 1;
 }
 
 static void event(mcs51_t *s, int code, int a, int b) {
@@ -415,12 +412,13 @@ static int rd_special(mcs51_t *s, int a) {
     return sfr[a];
 }
 
-int mcs51_rd(mcs51_t *s, int a) {
+static inline int rd(mcs51_t *s, int a) {
     if (plain(a)) return s->sfr[a];
     if ((a & 0xCF) == 0x80) return s->sfr[a] & s->external[(a - P0) >> 4];
     return rd_special(s, a);
 }
-#define rd mcs51_rd
+
+int mcs51_rd(mcs51_t *s, int a) { return rd(s, a); }
 
 static int rdl(mcs51_t *s, int a) {
     if ((a & 0xCF) == 0x80) return s->sfr[a];
@@ -541,7 +539,7 @@ static int fault(mcs51_t *s, int what, int pc) {
 }
 
 /* ---- one instruction: isa.py's handler for `op` at `pc`; returns the next pc -------------- */
-static int execute(mcs51_t *s, int pc, int op) {
+static inline __attribute__((always_inline)) int execute(mcs51_t *s, int pc, int op) {
     uint8_t *ram = s->ram, *sfr = s->sfr, *code = s->code;
     int low = op & 0x0F, n = op & 7, x, v, a, t;
     /* the operand of a row instruction: @R0/@R1 (low 6-7), R0-R7 (low 8-F) */
@@ -852,8 +850,8 @@ int mcs51_run(mcs51_t *s, int64_t limit) {
             interrupts(s);
             pc = s->pc; cyc = s->cycles;
         }
-        int op = s->code[pc];
-        int n = s->programmed[pc] ? s->cyc[op] : 1;
+        int op = s->code[pc], programmed = s->programmed[pc];
+        int n = programmed ? s->cyc[op] : 1;
         if (cyc + n >= stop) {
             s->pc = pc; s->cycles = cyc;
             return stop == limit ? R_LIMIT : R_CHUNK;
@@ -861,7 +859,7 @@ int mcs51_run(mcs51_t *s, int64_t limit) {
         cyc += n;
         s->cycles = cyc;
         s->pc = pc;
-        int npc = s->programmed[pc] ? execute(s, pc, op) : fault(s, 1, pc);
+        int npc = programmed ? execute(s, pc, op) : fault(s, 1, pc);
         if (s->attn) {
             s->attn = 0;
             s->pc = npc;

@@ -8,6 +8,9 @@ One chip, organised after the MCS-51 family user's manual and the AT89C55 datash
   core.py     memories, ports (latch/pin), interrupts, the run loop
   polling.py  skipping polling loops with exact cycle accounting
   ihex.py     Intel HEX images
+  at89c55.c   the same core in C (the run loop, timers, serial port, pure-poll skip), and
+  compiled.py its build (into build/mcs51/) and wrapper with core.py's interface; core.py stays
+              the reference (tests/test_at89c55_compiled.py holds the two equal)
 """
 from emulators.chips.mcs51.core import FAULT, FLASH_BYTES, IDLE, LIMIT, NEVER, OUTPUT, AT89C55
 from emulators.chips.mcs51.ihex import HexError, load_hex, parse_hex

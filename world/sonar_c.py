@@ -67,8 +67,8 @@ double sk_pattern(const sk_model *m, double px, double py, double fx, double fy,
 double sk_threshold(const sk_model *m, double r);
 double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step, const double *slopes);
 double sk_call(int which, double x, double x2);
-double sk_dot(double ax, double ay, double bx, double by);
-double sk_matvec(int rows, double ax, double ay, double bx, double by);
+double sk_dot2(int mode, double ax, double ay, double bx, double by);
+void sk_set_dots(int dot, int mv1, int mvn);
 """
 # the kernel's slots for numpy's loops (enum in sonar_kernel.c)
 UFUNCS = [("arccos", 1), ("degrees", 1), ("log10", 1), ("exp", 1), ("arctan2", 2), ("cos", 1), ("sin", 1)]
@@ -143,7 +143,28 @@ def _bind_and_check(mod) -> str | None:
     for i, (uname, nin) in enumerate(UFUNCS):
         if not lib.sk_set_loop(i, ffi.cast("void *", id(getattr(np, uname))), uname.encode(), nin):
             return f"no float64 loop found in numpy.{uname}"
-    return check(mod, np.random.default_rng(11), 100)
+    rng = np.random.default_rng(11)
+    modes = [_dot_mode(lib, rng, rows) for rows in (0, 1, 2)]
+    if None in modes:
+        return "numpy's BLAS rounds 2-vector dot products in none of the ways the kernel knows"
+    lib.sk_set_dots(*modes)
+    return check(mod, rng, 100)
+
+
+def _dot_mode(lib, rng, rows: int) -> int | None:
+    """How numpy rounds `a @ b` of 2-vectors (rows 0), or `M @ b` for M of 1 row (rows 1) or of
+    2 to 33 rows (rows 2): the kernel's mode for it, None if none of them."""
+    b = rng.uniform(-1, 1, 2)
+    shapes = {0: (2, 3, 7, 33) * 10, 1: (1,) * 40, 2: (2, 3, 7, 33) * 10}[rows]
+    mats = [rng.uniform(-5, 5, (n, 2)) for n in shapes]
+    if rows == 0:
+        want = [[float(a @ b) for a in mat] for mat in mats]
+    else:
+        want = [(mat @ b).tolist() for mat in mats]
+    for mode in (0, 1, 2):
+        if all([lib.sk_dot2(mode, a[0], a[1], b[0], b[1]) for a in mat] == w for mat, w in zip(mats, want)):
+            return mode
+    return None
 
 
 def check(mod, rng, n: int) -> str | None:
@@ -163,10 +184,11 @@ def check(mod, rng, n: int) -> str | None:
         return "numpy.arctan2 through its loop differs from numpy"
     v = rng.uniform(-5, 5, (max(n, 40), 2))
     d = rng.uniform(-1, 1, 2)
-    if any(lib.sk_dot(p[0], p[1], d[0], d[1]) != float(p @ d) for p in v):
+    dot, mv1, mvn = (_dot_mode(lib, rng, rows) for rows in (0, 1, 2))
+    if any(lib.sk_dot2(dot, p[0], p[1], d[0], d[1]) != float(p @ d) for p in v):
         return "a 2-vector dot product does not round as numpy's does"
     for rows in (1, 2, 3, 7, 12, 33):
-        got = [lib.sk_matvec(rows, p[0], p[1], d[0], d[1]) for p in v[:rows]]
+        got = [lib.sk_dot2(mv1 if rows == 1 else mvn, p[0], p[1], d[0], d[1]) for p in v[:rows]]
         if got != (v[:rows] @ d).tolist():
             return "a (rows, 2) @ 2 product does not round as numpy's does"
     xp, fp = np.linspace(0.0, 180.0, 3601), np.cumsum(rng.uniform(-1, 1, 3601))

@@ -9,8 +9,9 @@ generators) meet the same candidates. Exactness rests on three things:
     in the ufunc's loop table, called on one element): numpy may use SIMD versions that differ from
     libm in the last bit, so libm is used only for the culling bounds, which have slack;
   - the two dot products numpy hands to BLAS (the floor ray's `d @ n`, the circles' `cp @ d`) are
-    written as that BLAS rounds them (one fused multiply-add); sonar_c.py checks all of this
-    against numpy when it loads the kernel and falls back to numpy if anything differs.
+    rounded as that BLAS rounds them on this CPU (OpenBLAS's kernels differ: one fused
+    multiply-add, one way or the other, or none), which sonar_c.py finds out when it loads the
+    kernel; it checks all of this against numpy then and falls back to numpy if anything differs.
 Candidates whose level bound (the pattern's best value over a face, the least path) cannot pass
 the keep test are skipped before their exact evaluation, as in SonarAcoustics. */
 #include <math.h>
@@ -94,6 +95,23 @@ static void fn(int k, const double *x, double *y, ptrdiff_t n)
     char *a[2] = {(char *)x, (char *)y};
     ptrdiff_t s[2] = {8, 8};
     LOOP[k](a, &n, s, LDATA[k]);
+}
+
+/* ---- 2-vector dot products rounded as numpy's BLAS rounds them: 0 a0 b0 + a1 b1, 1 one fused
+   multiply-add onto a0 b0, 2 onto a1 b1 (sk_set_dots: for `d @ n`, and `cp @ d` of 1 and of
+   more rows) */
+static int DOT_MODE, MV1_MODE, MVN_MODE;
+
+static inline double dot2(int mode, double ax, double ay, double bx, double by)
+{
+    return mode == 1 ? fma(ay, by, ax * bx) : mode == 2 ? fma(ax, bx, ay * by) : ax * bx + ay * by;
+}
+
+void sk_set_dots(int dot, int mv1, int mvn)
+{
+    DOT_MODE = dot;
+    MV1_MODE = mv1;
+    MVN_MODE = mvn;
 }
 
 /* ---- the model (arrays owned by the Python object) */
@@ -1017,7 +1035,7 @@ static double first_hit(const sk_model *m, double px, double py, double dx, doub
         double tmin = INFINITY;
         for (int c = 0; c < m->nc; c++) {
             double cpx = m->cc[2 * c] - px, cpy = m->cc[2 * c + 1] - py;
-            double tc = m->nc == 1 ? fma(cpy, dy, cpx * dx) : fma(cpx, dx, cpy * dy);
+            double tc = dot2(m->nc == 1 ? MV1_MODE : MVN_MODE, cpx, cpy, dx, dy);
             double disc = m->cr[c] * m->cr[c] - ((cpx * cpx + cpy * cpy) - tc * tc);
             double tt = disc > 0 ? tc - sqrt(npmax(disc, 0)) : INFINITY;
             if (!(tt > 1e-6))
@@ -1060,7 +1078,7 @@ static int floor_echo(ping_t *P)
             px = px + t_hit * dx;
             py = py + t_hit * dy;
             double nx = m->n[2 * w], ny = m->n[2 * w + 1];
-            double dn = fma(dy, ny, dx * nx);
+            double dn = dot2(DOT_MODE, dx, dy, nx, ny);
             dx = dx - 2.0 * dn * nx;
             dy = dy - 2.0 * dn * ny;
             done += t_hit;
@@ -1214,8 +1232,4 @@ double sk_interp(double x, const double *xp, const double *fp, int n, double inv
     return interp_g(x, xp, fp, n, inv_step, slopes);
 }
 double sk_call(int which, double x, double x2) { return which == F_ATAN2 ? f2(which, x, x2) : f1(which, x); }
-double sk_dot(double ax, double ay, double bx, double by) { return fma(ay, by, ax * bx); }
-double sk_matvec(int rows, double ax, double ay, double bx, double by)
-{
-    return rows == 1 ? fma(ay, by, ax * bx) : fma(ax, bx, ay * by);
-}
+double sk_dot2(int mode, double ax, double ay, double bx, double by) { return dot2(mode, ax, ay, bx, by); }

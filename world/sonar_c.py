@@ -3,29 +3,25 @@
 world/sonar_kernel.c evaluates every path kind one candidate at a time, in the reference's order
 and with its expressions (see the top of that file for why the floats are the same); the noise
 draws stay with numpy's per-transducer generators, made here in the reference's order and shape.
-The kernel is compiled with cffi on first use into build/ under the repository (named by a hash
-of its source, the flags and the Python), and checked against numpy when it loads: if cffi or a
-C compiler is missing, or a check fails, `load()` returns None with one line on stderr and the
-world uses `SonarAcoustics` (numpy). tests/test_acoustics_compiled.py drives both on the same pings.
+The kernel is compiled with cffi on first use into build/ (world/ckernel.py), and checked against
+numpy when it loads: if cffi or a C compiler is missing, or a check fails, `load()` returns None
+with one line on stderr and the world uses `SonarAcoustics` (numpy).
+tests/test_acoustics_compiled.py drives both on the same pings.
 """
 from __future__ import annotations
 
-import importlib.machinery
-import importlib.util
 import math
-import os
 import sys
-import sysconfig
-import zlib
 from pathlib import Path
 
 import numpy as np
 
-from world import sonar
+from world import ckernel, sonar
 
 SOURCE = Path(__file__).with_name("sonar_kernel.c")
-CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99", "-D_DEFAULT_SOURCE"]
-BUILD_DIR = Path(__file__).resolve().parents[1] / "build"
+PREFIX = "_sonar_kernel_"
+CFLAGS = list(ckernel.CFLAGS)
+BUILD_DIR = ckernel.BUILD_DIR
 
 CDEF = """
 typedef struct {
@@ -77,59 +73,16 @@ _loaded: list = []            # [module] once built and checked, [None] once ref
 
 
 def _module_name() -> str:
-    """Named by its inputs (CRC-32 and Adler-32 of them: hashlib would load OpenSSL at start-up)."""
-    data = b"\0".join((SOURCE.read_bytes(), CDEF.encode(), " ".join(CFLAGS).encode(), sys.version.encode(),
-                       (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), np.__version__.encode()))
-    return f"_sonar_kernel_{zlib.crc32(data):08x}{zlib.adler32(data):08x}"
-
-
-def _build(name: str) -> Path:
-    """Compile the kernel into BUILD_DIR (atomically: concurrent first uses race harmlessly)."""
-    import contextlib
-    import io
-    import tempfile
-
-    import cffi
-    ffi = cffi.FFI()
-    ffi.cdef(CDEF)
-    ffi.set_source(name, SOURCE.read_text(), extra_compile_args=CFLAGS, libraries=["m"])
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=BUILD_DIR, prefix=".sonar-build-") as tmp:
-        with contextlib.redirect_stdout(io.StringIO()):
-            so = Path(ffi.compile(tmpdir=tmp, verbose=False))
-        target = BUILD_DIR / so.name
-        os.replace(so, target)
-    for old in BUILD_DIR.glob("_sonar_kernel_*"):       # earlier versions of the kernel
-        if old != target:
-            old.unlink(missing_ok=True)
-    return target
-
-
-def _import(name: str, path: Path):
-    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
-    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
-    mod = importlib.util.module_from_spec(spec)
-    loader.exec_module(mod)
-    return mod
+    return ckernel.module_name(PREFIX, SOURCE, CDEF, CFLAGS)
 
 
 def load():
     """The compiled kernel module (ffi, lib), or None (one line on stderr says why)."""
     if _loaded:
         return _loaded[0]
-    mod, why = None, None
-    try:
-        name = _module_name()
-        suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-        path = BUILD_DIR / (name + suffix)
-        if not path.exists():
-            path = _build(name)
-        mod = _import(name, path)
+    mod, why = ckernel.load(PREFIX, SOURCE, CDEF, CFLAGS, BUILD_DIR)
+    if mod is not None:
         why = _bind_and_check(mod)
-    except ImportError as exc:
-        why = f"cffi is not installed ({exc})"
-    except Exception as exc:                       # no compiler, a failed build: numpy still works
-        why = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
     if why:
         print(f"world: sonar acoustics on numpy (the C kernel is unavailable: {why})", file=sys.stderr)
         mod = None

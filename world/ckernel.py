@@ -1,0 +1,75 @@
+"""Small C kernels of the world (world/sonar_kernel.c, world/robot_kernel.c), built with cffi on first use.
+
+Each is compiled into build/ under the repository, named by a hash of its source, its
+declarations, the flags, the Python and numpy (a changed input is a new name, so a stale build
+is never loaded; older builds of the same kernel are removed). Compiling goes through a
+temporary directory and one rename, so processes that start at once race harmlessly.
+`load` returns the module, or None with the reason; the caller falls back to its Python path.
+"""
+from __future__ import annotations
+
+import importlib.machinery
+import importlib.util
+import os
+import sys
+import sysconfig
+import zlib
+from pathlib import Path
+
+import numpy as np
+
+BUILD_DIR = Path(__file__).resolve().parents[1] / "build"
+# IEEE arithmetic as Python and numpy do it: no fused multiply-add where they round twice
+CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99", "-D_DEFAULT_SOURCE"]
+
+
+def module_name(prefix: str, source: Path, cdef: str, cflags: list[str]) -> str:
+    """Named by its inputs (CRC-32 and Adler-32 of them: hashlib would load OpenSSL at start-up)."""
+    data = b"\0".join((source.read_bytes(), cdef.encode(), " ".join(cflags).encode(), sys.version.encode(),
+                       (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), np.__version__.encode()))
+    return f"{prefix}{zlib.crc32(data):08x}{zlib.adler32(data):08x}"
+
+
+def build(name: str, prefix: str, source: Path, cdef: str, cflags: list[str], build_dir: Path) -> Path:
+    """Compile the kernel into build_dir (atomically) and remove its older builds."""
+    import contextlib
+    import io
+    import tempfile
+
+    import cffi
+    ffi = cffi.FFI()
+    ffi.cdef(cdef)
+    ffi.set_source(name, source.read_text(), extra_compile_args=cflags, libraries=["m"])
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=build_dir, prefix=".build-") as tmp:
+        with contextlib.redirect_stdout(io.StringIO()):
+            so = Path(ffi.compile(tmpdir=tmp, verbose=False))
+        target = build_dir / so.name
+        os.replace(so, target)
+    for old in build_dir.glob(prefix + "*"):
+        if old != target:
+            old.unlink(missing_ok=True)
+    return target
+
+
+def _import(name: str, path: Path):
+    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
+    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
+    mod = importlib.util.module_from_spec(spec)
+    loader.exec_module(mod)
+    return mod
+
+
+def load(prefix: str, source: Path, cdef: str, cflags: list[str], build_dir: Path):
+    """(module, None), or (None, why not): no cffi, no compiler, a failed build."""
+    try:
+        name = module_name(prefix, source, cdef, cflags)
+        path = build_dir / (name + (sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
+        if not path.exists():
+            path = build(name, prefix, source, cdef, cflags, build_dir)
+        return _import(name, path), None
+    except ImportError as exc:
+        return None, f"cffi is not installed ({exc})"
+    except Exception as exc:                       # no compiler, a failed build: Python still works
+        text = str(exc).strip()
+        return None, f"{type(exc).__name__}: {text.splitlines()[-1] if text else ''}"

@@ -20,7 +20,7 @@ $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[dev]'
-	$(PY) -m world.sonar_c
+	$(PY) -m world.ckernel
 	touch $(STAMP)
 
 # make exits 2 for any failing recipe, so the program's own status (0 success or UNTIL reached,

@@ -126,7 +126,7 @@ def test_without_a_compiler_the_world_says_so_once_and_uses_numpy(tmp_path, monk
     assert type(w.acoustics) is SonarAcoustics
     assert w.ping([0, 3, 6]) == World(room, seed=1, acoustics="numpy").ping([0, 3, 6])
     World(room, seed=1)
-    err = capsys.readouterr().err.strip().splitlines()
+    err = [line for line in capsys.readouterr().err.splitlines() if "sonar" in line]
     assert len(err) == 1 and err[0].startswith("world: sonar acoustics on numpy (the C kernel is unavailable:")
 
 

@@ -1,7 +1,7 @@
 """The fast physics path against the reference, bit for bit (world/world.py, world/robot.py).
 
-`World(physics="fast")` (`Robot.drive_fast`, Chipmunk's cpSpaceStep without `Space.step`'s Python
-bookkeeping) must give what `World(physics="reference")` (`Robot.pre_step` + `post_step`,
+`World(physics="fast")` (`Robot.drive_fast`, in C or in Python (`drive=`), Chipmunk's cpSpaceStep
+without `Space.step`'s Python bookkeeping) must give what `World(physics="reference")` (`Robot.pre_step` + `post_step`,
 `Space.step`) gives: both are driven here with one generated PWM/SIGN stream through a room with
 walls and obstacles, and every output is compared after every millisecond by `repr` (which tells
 -0.0 from 0.0 and round-trips every float). The torch check that looks only at window edges is
@@ -41,11 +41,12 @@ def state(w: World) -> str:
                  r.travelled, r._resting, w.distance_travelled_m, w.collisions, w.ldr_volts()))
 
 
-def run_both(room, start, stream, setup=None) -> tuple[int, int]:
-    """Both paths through `stream`, compared after every ms; returns (collisions, moving steps)."""
+def run_both(room, start, stream, setup=None, drive="c") -> tuple[int, int]:
+    """Both paths through `stream`, compared after every ms; returns (collisions, moving steps).
+    drive: the fast path's drive_fast, in C (world/robot_c.py) or in Python."""
     ref = World(room, seed=1, start=start, physics="reference")
-    fast = World(room, seed=1, start=start, physics="fast")
-    assert (ref.physics, fast.physics) == ("reference", "fast")
+    fast = World(room, seed=1, start=start, physics="fast", drive=drive)
+    assert (ref.physics, fast.physics, fast.drive) == ("reference", "fast", drive)
     for w in (ref, fast):
         if setup:
             setup(w)
@@ -63,10 +64,11 @@ def run_both(room, start, stream, setup=None) -> tuple[int, int]:
     return ref.collisions, moving
 
 
+@pytest.mark.parametrize("drive", ["c", "python"])
 @pytest.mark.parametrize("room_name,start,seed", [("obstacles-tight", (0.5, 0.5, 20.0), 1),
                                                    ("thesis-fig81", None, 5)])
-def test_fast_physics_is_bit_identical_to_the_reference(room_name, start, seed):
-    collisions, moving = run_both(load_room(room_name), start, drive_stream(seed, 12.0))
+def test_fast_physics_is_bit_identical_to_the_reference(room_name, start, seed, drive):
+    collisions, moving = run_both(load_room(room_name), start, drive_stream(seed, 12.0), drive=drive)
     assert collisions >= 3                 # contacts, their impulses and the debounce compared too
     assert 3000 < moving < 12 * 1000       # driven and at-rest (skipped) steps both seen
 
@@ -82,7 +84,8 @@ def test_a_body_added_after_construction_is_pushed_the_same_way():
         w.space.add(box, shape)
         w.box = box
     stream = [((100, 0), (100, 0))] * 400 + [((60, 0), (40, 0))] * 200
-    run_both(load_room("empty"), (0.6, 1.25, 0.0), stream, setup=add_box)
+    for drive in ("c", "python"):
+        run_both(load_room("empty"), (0.6, 1.25, 0.0), stream, setup=add_box, drive=drive)
 
 
 def test_box_moves_when_pushed():
@@ -121,6 +124,15 @@ def test_a_callback_that_defers_work_is_refused_on_the_fast_path_only():
 def test_unknown_physics_path_is_an_error():
     with pytest.raises(ValueError, match="physics"):
         World(load_room("empty"), seed=1, physics="quick")
+    with pytest.raises(ValueError, match="drive must be one of"):
+        World(load_room("empty"), seed=1, drive="quick")
+
+
+def test_the_drive_train_in_c_is_the_default_and_python_remains():
+    room = load_room("empty")
+    assert World(room, seed=1).drive == "c"
+    assert World(room, seed=1, drive="python").drive == "python"
+    assert World(room, seed=1, physics="reference").drive == "python"    # pre_step/post_step there
 
 
 def test_torch_events_match_torch_on_at_every_millisecond(tmp_path):
@@ -146,3 +158,16 @@ def test_torch_events_match_torch_on_at_every_millisecond(tmp_path):
     assert got == expected
     assert len(got) == 8                   # the 0.3 ms window at 300.1 ms falls between two looks: never seen
 
+
+
+def test_without_a_compiler_the_drive_train_runs_in_python_and_says_so_once(tmp_path, monkeypatch, capsys):
+    from world import ckernel, robot_c
+    monkeypatch.setattr(ckernel, "BUILD_DIR", tmp_path / "build")
+    monkeypatch.setattr(robot_c, "_loaded", [])
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-cc"))
+    room = load_room("empty")
+    w = World(room, seed=1, start=(0.6, 1.25, 0.0))
+    World(room, seed=1)
+    assert w.drive == "python"
+    err = [line for line in capsys.readouterr().err.splitlines() if "drive train" in line]
+    assert len(err) == 1 and err[0].startswith("world: the drive train in Python (the C kernel is unavailable:")

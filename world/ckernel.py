@@ -73,3 +73,10 @@ def load(prefix: str, source: Path, cdef: str, cflags: list[str], build_dir: Pat
     except Exception as exc:                       # no compiler, a failed build: Python still works
         text = str(exc).strip()
         return None, f"{type(exc).__name__}: {text.splitlines()[-1] if text else ''}"
+
+
+if __name__ == "__main__":           # `python -m world.ckernel`: build them now (make .venv/.installed)
+    from world import robot_c, sonar_c
+    for kernel in (sonar_c.load(), robot_c.load()):
+        if kernel is not None:
+            print(f"world: C kernel {Path(kernel.__file__).relative_to(BUILD_DIR.parent)}")

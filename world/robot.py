@@ -276,6 +276,17 @@ class Robot:
         self._speed = math.hypot(vx, vy)
         self._om = om
 
+    def set_drive(self, kind: str) -> str:
+        """`drive_fast` in C ("c": world/robot_c.py, when it builds and pymunk's C accessors are
+        there) or in Python ("python"); returns the one that runs. The same floats either way."""
+        from world import robot_c
+        fn = robot_c.bind(self) if kind == "c" and self._bp is not None else None
+        if fn is None:
+            self.__dict__.pop("drive_fast", None)         # the method below
+        else:
+            self.drive_fast = fn
+        return "c" if fn is not None else "python"
+
     def drive_fast(self, dt: float, t_s: float) -> float:
         """`pre_step` then `post_step` (which needs nothing from the space's step) in one call, on
         locals through the C accessors: every floating-point operation and its order kept, the part

@@ -274,8 +274,3 @@ def make_acoustics(room, cfg: dict, seed: int, kernel: str = "c"):
         return CompiledAcoustics(room, cfg, seed)
     return sonar.SonarAcoustics(room, cfg, seed)
 
-
-if __name__ == "__main__":           # `python -m world.sonar_c`: build now (make .venv/.installed)
-    kernel = load()
-    if kernel is not None:
-        print(f"world: sonar C kernel {Path(kernel.__file__).relative_to(BUILD_DIR.parent)}")

@@ -16,7 +16,8 @@ Two physics paths, `World(..., physics=...)`, giving bit-identical results (test
 says which path runs). Two acoustics paths, `World(..., acoustics=...)`, the same echoes and noise
 draws (tests/test_acoustics_compiled.py): "c" (default) the ping in C (world/sonar_c.py; numpy's
 `SonarAcoustics` when no compiler or cffi is there, with one line on stderr), "numpy"
-`SonarAcoustics`. Torches are looked at after every step, but `LightField.torch_on` runs only
+`SonarAcoustics`. On the fast path `Robot.drive_fast` runs in C (`World(..., drive="c")`, the
+default: world/robot_c.py; the same floats) or in Python (`drive="python"`). Torches are looked at after every step, but `LightField.torch_on` runs only
 once the time has reached a window's start or end (`LightField.torch_edges`).
 
 Inputs: PWM duty (0..100) and SIGN per motor, as the HCTL-1100s drive them (SIGN 0 = forward).
@@ -53,6 +54,7 @@ ALL_DEFAULTS = {**robot_mod.DEFAULTS, **sonar_mod.DEFAULTS, **light_mod.DEFAULTS
 STATIC_COLLISION_TYPE = 2
 PHYSICS_PATHS = ("fast", "reference")
 ACOUSTICS_PATHS = ("c", "numpy")
+DRIVE_PATHS = ("c", "python")
 
 
 def make_config(config: dict | None) -> dict:
@@ -68,13 +70,15 @@ def make_config(config: dict | None) -> dict:
 class World:
     def __init__(self, room, *, seed: int, start: tuple[float, float, float] | None = None,
                  sensor7_deg: int = 300, config: dict | None = None, physics: str = "fast",
-                 acoustics: str = "c"):
+                 acoustics: str = "c", drive: str = "c"):
         if sensor7_deg not in (300, 315):
             raise ValueError(f"sensor7_deg must be 300 or 315, got {sensor7_deg!r}")
         if physics not in PHYSICS_PATHS:
             raise ValueError(f"physics must be one of {PHYSICS_PATHS}, got {physics!r}")
         if acoustics not in ACOUSTICS_PATHS:
             raise ValueError(f"acoustics must be one of {ACOUSTICS_PATHS}, got {acoustics!r}")
+        if drive not in DRIVE_PATHS:
+            raise ValueError(f"drive must be one of {DRIVE_PATHS}, got {drive!r}")
         self.room = room
         self.seed = seed
         self.sensor7_deg = sensor7_deg
@@ -104,6 +108,7 @@ class World:
         self.distance_travelled_m = 0.0
         fast = physics == "fast" and _FAST_SPACE and robot_mod.FAST_BODY_ACCESS and not self.space.threaded
         self.physics = "fast" if fast else "reference"
+        self.drive = self.robot.set_drive(drive) if fast else "python"   # drive_fast's, C or Python
         self._physics_step = self._physics_step_fast if fast else self._physics_step_reference
         self._cp_space = self.space._space if fast else None
         self._bp = self.robot.body._body if fast else None

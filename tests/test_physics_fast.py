@@ -41,9 +41,22 @@ def state(w: World) -> str:
                  r.travelled, r._resting, w.distance_travelled_m, w.collisions, w.ldr_volts()))
 
 
+def need_drive_kernel() -> None:
+    """The drive train's C kernel must build in CI; elsewhere its tests may skip."""
+    import os
+
+    from world import robot_c
+    if robot_c.load() is None:
+        if os.environ.get("CI"):
+            pytest.fail("the drive train's C kernel did not build (see the line above)")
+        pytest.skip("the drive train's C kernel needs gcc and cffi: apt-get install gcc; make .venv/.installed")
+
+
 def run_both(room, start, stream, setup=None, drive="c") -> tuple[int, int]:
     """Both paths through `stream`, compared after every ms; returns (collisions, moving steps).
     drive: the fast path's drive_fast, in C (world/robot_c.py) or in Python."""
+    if drive == "c":
+        need_drive_kernel()
     ref = World(room, seed=1, start=start, physics="reference")
     fast = World(room, seed=1, start=start, physics="fast", drive=drive)
     assert (ref.physics, fast.physics, fast.drive) == ("reference", "fast", drive)
@@ -84,7 +97,7 @@ def test_a_body_added_after_construction_is_pushed_the_same_way():
         w.space.add(box, shape)
         w.box = box
     stream = [((100, 0), (100, 0))] * 400 + [((60, 0), (40, 0))] * 200
-    for drive in ("c", "python"):
+    for drive in ("python", "c"):
         run_both(load_room("empty"), (0.6, 1.25, 0.0), stream, setup=add_box, drive=drive)
 
 
@@ -129,6 +142,7 @@ def test_unknown_physics_path_is_an_error():
 
 
 def test_the_drive_train_in_c_is_the_default_and_python_remains():
+    need_drive_kernel()
     room = load_room("empty")
     assert World(room, seed=1).drive == "c"
     assert World(room, seed=1, drive="python").drive == "python"

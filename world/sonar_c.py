@@ -3,29 +3,25 @@
 world/sonar_kernel.c evaluates every path kind one candidate at a time, in the reference's order
 and with its expressions (see the top of that file for why the floats are the same); the noise
 draws stay with numpy's per-transducer generators, made here in the reference's order and shape.
-The kernel is compiled with cffi on first use into build/ under the repository (named by a hash
-of its source, the flags and the Python), and checked against numpy when it loads: if cffi or a
-C compiler is missing, or a check fails, `load()` returns None with one line on stderr and the
-world uses `SonarAcoustics` (numpy). tests/test_acoustics_compiled.py drives both on the same pings.
+The kernel is compiled with cffi on first use into build/ (world/ckernel.py), and checked against
+numpy when it loads: if cffi or a C compiler is missing, or a check fails, `load()` returns None
+with one line on stderr and the world uses `SonarAcoustics` (numpy).
+tests/test_acoustics_compiled.py drives both on the same pings.
 """
 from __future__ import annotations
 
-import importlib.machinery
-import importlib.util
 import math
-import os
 import sys
-import sysconfig
-import zlib
 from pathlib import Path
 
 import numpy as np
 
-from world import sonar
+from world import ckernel, sonar
 
 SOURCE = Path(__file__).with_name("sonar_kernel.c")
-CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99", "-D_DEFAULT_SOURCE"]
-BUILD_DIR = Path(__file__).resolve().parents[1] / "build"
+PREFIX = "_sonar_kernel_"
+CFLAGS = list(ckernel.CFLAGS)
+BUILD_DIR = ckernel.BUILD_DIR
 
 CDEF = """
 typedef struct {
@@ -67,8 +63,8 @@ double sk_pattern(const sk_model *m, double px, double py, double fx, double fy,
 double sk_threshold(const sk_model *m, double r);
 double sk_interp(double x, const double *xp, const double *fp, int n, double inv_step, const double *slopes);
 double sk_call(int which, double x, double x2);
-double sk_dot(double ax, double ay, double bx, double by);
-double sk_matvec(int rows, double ax, double ay, double bx, double by);
+double sk_dot2(int mode, double ax, double ay, double bx, double by);
+void sk_set_dots(int dot, int mv1, int mvn);
 """
 # the kernel's slots for numpy's loops (enum in sonar_kernel.c)
 UFUNCS = [("arccos", 1), ("degrees", 1), ("log10", 1), ("exp", 1), ("arctan2", 2), ("cos", 1), ("sin", 1)]
@@ -77,59 +73,16 @@ _loaded: list = []            # [module] once built and checked, [None] once ref
 
 
 def _module_name() -> str:
-    """Named by its inputs (CRC-32 and Adler-32 of them: hashlib would load OpenSSL at start-up)."""
-    data = b"\0".join((SOURCE.read_bytes(), CDEF.encode(), " ".join(CFLAGS).encode(), sys.version.encode(),
-                       (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), np.__version__.encode()))
-    return f"_sonar_kernel_{zlib.crc32(data):08x}{zlib.adler32(data):08x}"
-
-
-def _build(name: str) -> Path:
-    """Compile the kernel into BUILD_DIR (atomically: concurrent first uses race harmlessly)."""
-    import contextlib
-    import io
-    import tempfile
-
-    import cffi
-    ffi = cffi.FFI()
-    ffi.cdef(CDEF)
-    ffi.set_source(name, SOURCE.read_text(), extra_compile_args=CFLAGS, libraries=["m"])
-    BUILD_DIR.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=BUILD_DIR, prefix=".sonar-build-") as tmp:
-        with contextlib.redirect_stdout(io.StringIO()):
-            so = Path(ffi.compile(tmpdir=tmp, verbose=False))
-        target = BUILD_DIR / so.name
-        os.replace(so, target)
-    for old in BUILD_DIR.glob("_sonar_kernel_*"):       # earlier versions of the kernel
-        if old != target:
-            old.unlink(missing_ok=True)
-    return target
-
-
-def _import(name: str, path: Path):
-    loader = importlib.machinery.ExtensionFileLoader(name, str(path))
-    spec = importlib.util.spec_from_file_location(name, str(path), loader=loader)
-    mod = importlib.util.module_from_spec(spec)
-    loader.exec_module(mod)
-    return mod
+    return ckernel.module_name(PREFIX, SOURCE, CDEF, CFLAGS)
 
 
 def load():
     """The compiled kernel module (ffi, lib), or None (one line on stderr says why)."""
     if _loaded:
         return _loaded[0]
-    mod, why = None, None
-    try:
-        name = _module_name()
-        suffix = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-        path = BUILD_DIR / (name + suffix)
-        if not path.exists():
-            path = _build(name)
-        mod = _import(name, path)
+    mod, why = ckernel.load(PREFIX, SOURCE, CDEF, CFLAGS, BUILD_DIR)
+    if mod is not None:
         why = _bind_and_check(mod)
-    except ImportError as exc:
-        why = f"cffi is not installed ({exc})"
-    except Exception as exc:                       # no compiler, a failed build: numpy still works
-        why = f"{type(exc).__name__}: {str(exc).strip().splitlines()[-1] if str(exc).strip() else ''}"
     if why:
         print(f"world: sonar acoustics on numpy (the C kernel is unavailable: {why})", file=sys.stderr)
         mod = None
@@ -143,7 +96,28 @@ def _bind_and_check(mod) -> str | None:
     for i, (uname, nin) in enumerate(UFUNCS):
         if not lib.sk_set_loop(i, ffi.cast("void *", id(getattr(np, uname))), uname.encode(), nin):
             return f"no float64 loop found in numpy.{uname}"
-    return check(mod, np.random.default_rng(11), 100)
+    rng = np.random.default_rng(11)
+    modes = [_dot_mode(lib, rng, rows) for rows in (0, 1, 2)]
+    if None in modes:
+        return "numpy's BLAS rounds 2-vector dot products in none of the ways the kernel knows"
+    lib.sk_set_dots(*modes)
+    return check(mod, rng, 100)
+
+
+def _dot_mode(lib, rng, rows: int) -> int | None:
+    """How numpy rounds `a @ b` of 2-vectors (rows 0), or `M @ b` for M of 1 row (rows 1) or of
+    2 to 33 rows (rows 2): the kernel's mode for it, None if none of them."""
+    b = rng.uniform(-1, 1, 2)
+    shapes = {0: (2, 3, 7, 33) * 10, 1: (1,) * 40, 2: (2, 3, 7, 33) * 10}[rows]
+    mats = [rng.uniform(-5, 5, (n, 2)) for n in shapes]
+    if rows == 0:
+        want = [[float(a @ b) for a in mat] for mat in mats]
+    else:
+        want = [(mat @ b).tolist() for mat in mats]
+    for mode in (0, 1, 2):
+        if all([lib.sk_dot2(mode, a[0], a[1], b[0], b[1]) for a in mat] == w for mat, w in zip(mats, want)):
+            return mode
+    return None
 
 
 def check(mod, rng, n: int) -> str | None:
@@ -163,10 +137,11 @@ def check(mod, rng, n: int) -> str | None:
         return "numpy.arctan2 through its loop differs from numpy"
     v = rng.uniform(-5, 5, (max(n, 40), 2))
     d = rng.uniform(-1, 1, 2)
-    if any(lib.sk_dot(p[0], p[1], d[0], d[1]) != float(p @ d) for p in v):
+    dot, mv1, mvn = (_dot_mode(lib, rng, rows) for rows in (0, 1, 2))
+    if any(lib.sk_dot2(dot, p[0], p[1], d[0], d[1]) != float(p @ d) for p in v):
         return "a 2-vector dot product does not round as numpy's does"
     for rows in (1, 2, 3, 7, 12, 33):
-        got = [lib.sk_matvec(rows, p[0], p[1], d[0], d[1]) for p in v[:rows]]
+        got = [lib.sk_dot2(mv1 if rows == 1 else mvn, p[0], p[1], d[0], d[1]) for p in v[:rows]]
         if got != (v[:rows] @ d).tolist():
             return "a (rows, 2) @ 2 product does not round as numpy's does"
     xp, fp = np.linspace(0.0, 180.0, 3601), np.cumsum(rng.uniform(-1, 1, 3601))
@@ -299,8 +274,3 @@ def make_acoustics(room, cfg: dict, seed: int, kernel: str = "c"):
         return CompiledAcoustics(room, cfg, seed)
     return sonar.SonarAcoustics(room, cfg, seed)
 
-
-if __name__ == "__main__":           # `python -m world.sonar_c`: build now (make .venv/.installed)
-    kernel = load()
-    if kernel is not None:
-        print(f"world: sonar C kernel {Path(kernel.__file__).relative_to(BUILD_DIR.parent)}")

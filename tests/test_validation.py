@@ -183,6 +183,54 @@ def test_a_misspelt_variable_is_refused_with_the_nearest_and_the_known_ones():
     assert all(v in msg for v in VARIABLES)
 
 
+# ------------------------------------------------------------------------------------ PARAMS
+FUZZY_POLICIES = ("cla_hold", "detour", "final_approach_m", "front_sensor", "fuzzy_rules", "keep_off_in",
+                  "max_plots", "near_shapes", "path_half_width_m", "plot_every", "sonar_stale_s",
+                  "target_radius_m")
+
+
+def fuzzy_navigator(params: dict):
+    from controller.blackboard import Blackboard
+    from controller.behaviours.fuzzy_navigator import FuzzyNavigator
+    return FuzzyNavigator(Blackboard(), {"target": (1.0, 1.0), "start": (0.0, 0.0, 0.0), **params},
+                          None, lambda: 0)
+
+
+@pytest.mark.parametrize("text,words", [
+    ("fuzzy_rules=foo", "fuzzy_rules='foo': must be one of as-printed, consistent, example"),
+    ("near_shapes=x", "near_shapes='x': must be one of 5.3.5, 5.3.2"),
+    ("convex_turn=bogus", "convex_turn='bogus': must be one of text, listing"),
+    ("acceleration=0", "acceleration='0': must be an integer in 1..255"),
+    ("acceleration=foo", "acceleration='foo': must be an integer in 1..255"),
+    ("plot_every=0", "plot_every='0': must be an integer in 1..1000000"),
+    ("max_plots=-1", "max_plots='-1': must be an integer in 0..100000"),
+    ("keep_off_in=-5", "keep_off_in='-5': must be a finite number in [0, 255]"),
+    ("sonar_stale_s=1e300", "sonar_stale_s='1e300': must be a finite number in [0.001, 1e+06]"),
+    ("target_radius_m=0", "target_radius_m='0': must be a finite number in [0.001, 100]"),
+])
+def test_a_policy_value_the_controller_cannot_use_is_refused_with_what_it_takes(text, words):
+    with pytest.raises(ConfigError) as exc:
+        from_variables({"PARAMS": text})
+    assert words in one_line(exc.value)
+
+
+@MANY
+@given(values=st.dictionaries(st.sampled_from(FUZZY_POLICIES),
+                              st.one_of(st.text(max_size=12), st.floats(), st.integers(-10**6, 10**6)),
+                              min_size=1))
+def test_every_policy_value_accepted_is_one_the_controller_can_use(values):
+    text = ",".join(f"{k}={v}" for k, v in values.items())
+    try:
+        params = from_variables({"PARAMS": text}).extra
+    except ConfigError as exc:
+        one_line(exc)
+        return
+    nav = fuzzy_navigator(params)                # raised KeyError / ValueError after the start
+    assert nav.stale_ns > 0 and nav.radius > 0 and nav.plot_every >= 1 and nav.max_plots >= 0
+    assert all(math.isfinite(x) and x >= 0 for x in (nav.hold, nav.keep_off, nav.path_half_width,
+                                                     nav.final_approach))
+
+
 # --------------------------------------------------------------------------------- room files
 ROOM = {
     "name": "t", "units": "m",
@@ -458,6 +506,7 @@ def sim(*args, cwd=ROOT):
     (["ROOM={room}"], "wall[0].points[1]: must be a finite number"),
     (["FAULTS={faults}"], "fault[0]: must be a table"),
     (["MISSION=navigate", "MAP={map}"], "MAP="),
+    (["MISSION=fuzzy", "ROOM=obstacles", "PARAMS=fuzzy_rules=foo"], "PARAMS: fuzzy_rules='foo': must be one of"),
 ])
 def test_bad_input_end_to_end_is_exit_2_one_line_and_nothing_started(tmp_path, args, words):
     room = tmp_path / "room.toml"

@@ -5,9 +5,9 @@ launcher prints it and exits 2 before any process starts). Every number must par
 lie in its range: SEED 0..2**32-1, UNTIL 0.001..1e6 virtual s, SPEED 0 or 0.01..1000, START and
 TARGET x, y within +-1000 m and a heading within +-360 deg, DEST 0..MAX_NODES-1; MAP and FAULTS
 files are read and checked whole. PARAMS (controller policy options, RunConfig.extra) must name
-known policies (POLICIES) with plain values; CONTROLLER is python, c or external, PROGRAM
-(CONTROLLER=c) a C source, a directory of them or an executable, CONTROLLER_WAIT 1..86400 wall s.
-`finite_number`, `integer`, `parse_floats` and `speed_factor`
+known policies (POLICIES), each with one of its words or a number in its range; CONTROLLER is
+python, c or external, PROGRAM (CONTROLLER=c) a C source, a directory of them or an executable,
+CONTROLLER_WAIT 1..86400 wall s. `finite_number`, `integer`, `parse_floats` and `speed_factor`
 are the validators, for `wire.serve`'s options too.
 Not checked here: whether START or TARGET lies in the room (wire.sim's input_problem, with the room).
 """
@@ -210,17 +210,38 @@ def _is_file(path: str) -> bool:
         return False
 
 
-# Controller policy options (RunConfig.extra -> the program's params), each documented where it acts
-POLICIES = ("acceleration", "cla_hold", "convex_turn", "detour", "drive_on_concave", "far_band",
-            "final_approach_m", "front_sensor",
-            "fuzzy_rules", "keep_off_in", "max_plots", "navigate_flip", "near_shapes",
-            "path_half_width_m", "plot_every", "sonar_stale_s", "target_radius_m")
+# Controller policy options (RunConfig.extra -> the program's params), each documented where it
+# acts, with the values it takes: words (the first the default), or a number's (kind, lo, hi).
+# Outside these a policy would crash the controller after the start (an unknown rule set) or make
+# a robot that never moves (acceleration 0), so they are refused before anything starts.
+_WORDS = {"convex_turn": ("text", "listing"),                 # detect_convex_corner_or_door.py
+          "drive_on_concave": ("listing", "abandon"),         # detect_convex_corner_or_door.py
+          "far_band": ("listing", "steer"),                   # follow_left_wall.py
+          "navigate_flip": ("once", "listing")}               # navigate.py
+_NUMBERS = {"acceleration": (int, 1, 255),         # arbitrator.py: the HCTL profile's byte; 0 never moves
+            "cla_hold": (float, 0.0, 1.0),         # a fraction of the largest CLA area; 0 = off
+            "final_approach_m": (float, 0.0, 100.0),
+            "keep_off_in": (float, 0.0, 255.0),    # inches, the board's range; 0 = off
+            "max_plots": (int, 0, 100_000),
+            "path_half_width_m": (float, 0.0, 1.0),
+            "plot_every": (int, 1, 1_000_000),
+            "sonar_stale_s": (float, 0.001, 1e6),  # UNTIL's range
+            "target_radius_m": (float, 0.001, 100.0)}
+POLICIES = tuple(sorted([*_WORDS, *_NUMBERS, "detour", "front_sensor", "fuzzy_rules", "near_shapes"]))
 _PARAM_VALUE = re.compile(r"[A-Za-z0-9._+-]{1,60}")
 
 
+def policy_words() -> dict[str, tuple[str, ...]]:
+    """Each word-valued policy's values (the fuzzy navigator's from its own tables)."""
+    from controller.behaviours.fuzzy_navigator import DETOUR_POLICIES
+    from controller.fuzzy import FRONT_POLICIES, NEAR_SHAPE_SETS, TARGET_RULE_SETS
+    return {**_WORDS, "detour": DETOUR_POLICIES, "front_sensor": FRONT_POLICIES,
+            "fuzzy_rules": tuple(TARGET_RULE_SETS), "near_shapes": tuple(NEAR_SHAPE_SETS)}
+
+
 def policy_params(name: str, text: str) -> dict:
-    """`key=value,key=value` of controller policies (PARAMS): a known key each, a number or a word.
-    Numbers become floats (ints when integral, as TOML would give them)."""
+    """`key=value,key=value` of controller policies (PARAMS): a known key each, with one of its
+    words or a number in its range. Numbers become floats (ints when integral, as TOML gives them)."""
     import difflib
     out = {}
     for part in text.split(","):
@@ -236,8 +257,22 @@ def policy_params(name: str, text: str) -> dict:
         if not _PARAM_VALUE.fullmatch(value):
             raise ConfigError(f"{name}={_q(text)}: {key}: value {_q(value)} must be a number or a word "
                               f"(letters, digits, . _ + -)")
-        out[key] = _plain(name, key, value)
+        out[key] = _policy_value(name, key, value)
     return out
+
+
+def _policy_value(name: str, key: str, value: str):
+    if key not in _NUMBERS:
+        words = policy_words()[key]
+        if value not in words:
+            raise ConfigError(f"{name}: {key}={value!r}: must be one of {', '.join(words)}")
+        return value
+    kind, lo, hi = _NUMBERS[key]
+    v = _plain(name, key, value)
+    if not isinstance(v, (int, float)) or (kind is int and not isinstance(v, int)) or not lo <= v <= hi:
+        what = f"an integer in {lo}..{hi}" if kind is int else f"a finite number in {_range(lo, hi)}"
+        raise ConfigError(f"{name}: {key}={value!r}: must be {what}")
+    return v
 
 
 def _plain(name: str, key: str, value: str):

@@ -8,12 +8,14 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.test_sim import alive, assert_nothing_left, printed_path, start_sim, summary
+from tests.test_sim import ROOT, alive, assert_nothing_left, printed_path, start_sim, summary
+from wire.proc import EXIT_PEER_LOST
 
 NAMES = ("world", "sonar-board", "locomotion-board", "light-board", "controller")
 
@@ -94,6 +96,30 @@ def test_a_signal_to_the_launcher_ends_every_process_with_the_record(sig, tmp_pa
     assert s["outcome"] == "failure" and signal.Signals(sig).name in s["reason"]
     assert s["virtual_seconds"] >= 3.0 and s["bus"]["writes"] > 0
     assert (out / "sonar.csv").exists() and (out / "trajectory.csv").exists()
+    assert_nothing_left(s, out)
+
+
+def test_a_reader_that_closes_the_output_costs_the_run_nothing(tmp_path):
+    """`make sim | head -1`: the launcher and the processes write on into a closed pipe (the
+    launcher once died of EPIPE at its second line, leaving no summary)."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=600",
+                          f"OUT={out}"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        assert p.stdout.readline().startswith(b"run directory:")
+        p.stdout.close()                                  # as head -1 does
+        wait_virtual(out, 3.0)
+        os.kill(pid_of(out, "light-board"), signal.SIGTERM)   # its neighbours print to the pipe
+        p.wait(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1
+    s = summary(out)
+    assert s["reason"] == f"light-board process died (exit status {128 + signal.SIGTERM})", s["reason"]
+    exits = {e["name"]: e["exit_code"] for e in events(out) if e["kind"] == "process"}
+    assert set(exits.values()) <= {0, EXIT_PEER_LOST, 128 + signal.SIGTERM}, exits
+    assert s["bus"]["writes"] > 0 and (out / "sonar.csv").exists()
     assert_nothing_left(s, out)
 
 

@@ -3,9 +3,11 @@
 Read from the world's progress slot (wire/progress.py), so it costs the run nothing. On a terminal
 it is one line redrawn every second from the first; otherwise (a log, CI) a plain line every
 PLAIN_PERIOD_S. `notice` prints a line of its own (e.g. while the run's files are written).
+`survive_closed_output` keeps a process going when the reader of its stdout or stderr has gone.
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 from pathlib import Path
@@ -62,3 +64,41 @@ class ConsoleProgress:
         self.drawn = False
         self.stream.write(f"  {text}\n")
         self.stream.flush()
+
+
+class _Survivor:
+    """A text stream whose reader may go away (`make sim | head -1`): at the first write that
+    fails with EPIPE its descriptor becomes /dev/null, so what follows is dropped, not raised."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _guard(self, call, *args):
+        try:
+            return call(*args)
+        except BrokenPipeError:
+            null = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(null, self._stream.fileno())
+            os.close(null)
+            try:
+                return call(*args)
+            except BrokenPipeError:   # the text buffer still held the lost bytes: it is empty now
+                return None
+
+    def write(self, text):
+        return self._guard(self._stream.write, text)
+
+    def flush(self):
+        return self._guard(self._stream.flush)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def survive_closed_output() -> None:
+    """stdout and stderr of this process survive a reader that closed them (a run then goes on
+    and keeps its record; only the lines are lost)."""
+    for name in ("stdout", "stderr"):
+        stream = getattr(sys, name)
+        if stream is not None and not isinstance(stream, _Survivor):
+            setattr(sys, name, _Survivor(stream))

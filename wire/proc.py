@@ -17,6 +17,7 @@ from pathlib import Path
 
 from wire import messages as m
 from wire.channel import Channel, ChannelClosed
+from wire.console import survive_closed_output
 from wire.config import RunConfig
 from wire.progress import NoProgress, Progress
 
@@ -44,6 +45,7 @@ def main(argv=None) -> int:
     ap.add_argument("--line", help="sonar line pty path (controller)")
     args = ap.parse_args(argv)
     die_with_parent()
+    survive_closed_output()                                 # a closed terminal or pipe costs no file
     signal.signal(signal.SIGINT, signal.SIG_IGN)            # the launcher handles Ctrl-C
     for sig in ENDING_SIGNALS:                              # end the loop, write files, exit 128+n
         signal.signal(sig, lambda signum, _: sys.exit(128 + signum))

@@ -25,7 +25,7 @@ from pathlib import Path
 
 from wire import affinity, progress
 from wire.channel import Channel
-from wire.console import ConsoleProgress
+from wire.console import ConsoleProgress, survive_closed_output
 from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
 from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST
@@ -352,6 +352,7 @@ def input_problem(cfg, room) -> str | None:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    survive_closed_output()          # `make sim | head -1` must not cost the run its record
     if argv and argv[0] in ("-h", "--help"):
         print(help_text())
         return 0

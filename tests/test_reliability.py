@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from tests.test_sim import ROOT, alive, assert_nothing_left, printed_path, start_sim, summary
-from wire.proc import EXIT_PEER_LOST
+from wire.proc import EXIT_PEER_LOST, signal_name
 
 NAMES = ("world", "sonar-board", "locomotion-board", "light-board", "controller")
 
@@ -65,6 +65,18 @@ def events(out: Path) -> list[dict]:
 @pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL, signal.SIGHUP])
 def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_path):
+    signalled_process_keeps_the_record(name, sig, tmp_path)
+
+
+# signals whose default action ends a process silently: SIGIO, SIGPWR, SIGXCPU, the real-time
+# ones once cost the controller its bus counts and sonar.csv
+@pytest.mark.parametrize("name,sig", [("controller", signal.SIGIO), ("controller", signal.SIGRTMIN + 2),
+                                      ("sonar-board", signal.SIGPWR), ("world", signal.SIGXCPU)])
+def test_every_signal_a_process_can_catch_keeps_its_record(name, sig, tmp_path):
+    signalled_process_keeps_the_record(name, sig, tmp_path)
+
+
+def signalled_process_keeps_the_record(name, sig, tmp_path):
     out = tmp_path / "run"
     def kill(_):
         pid = pid_of(out, name)
@@ -87,13 +99,13 @@ def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_pat
     assert_nothing_left(s, out)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGRTMIN + 1])
 def test_a_signal_to_the_launcher_ends_every_process_with_the_record(sig, tmp_path):
     out = tmp_path / "run"
     p = interrupted_run(out, lambda p: (wait_virtual(out, 3.0), p.send_signal(sig)))
     assert p.returncode == 1
     s = summary(out)
-    assert s["outcome"] == "failure" and signal.Signals(sig).name in s["reason"]
+    assert s["outcome"] == "failure" and f"interrupted by {signal_name(sig)}" == s["reason"], s["reason"]
     assert s["virtual_seconds"] >= 3.0 and s["bus"]["writes"] > 0
     assert (out / "sonar.csv").exists() and (out / "trajectory.csv").exists()
     assert_nothing_left(s, out)

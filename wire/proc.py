@@ -22,10 +22,23 @@ from wire.config import RunConfig
 from wire.progress import NoProgress, Progress
 
 EXIT_PEER_LOST = 3
-# Signals whose default action would end a process without its files: each ends it cleanly instead
+# Signals whose default action would end a process without its files: each ends it cleanly instead.
+# Every one a handler can take, but the faults of the code itself (SIGSEGV, SIGBUS, SIGFPE, SIGILL,
+# SIGABRT, SIGSYS, SIGTRAP: a handler that returns would run the fault again) and SIGXFSZ (the
+# files could not be written anyway); those and SIGKILL end the process as a crash does, and the
+# launcher keeps every count of the others.
 ENDING_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2,
-                  signal.SIGALRM)
+                  signal.SIGALRM, signal.SIGIO, signal.SIGPWR, signal.SIGVTALRM, signal.SIGPROF,
+                  signal.SIGXCPU, signal.SIGSTKFLT, *range(signal.SIGRTMIN, signal.SIGRTMAX + 1))
 BOARDS = ("sonar-board", "locomotion-board", "light-board", "controller")
+
+
+def signal_name(signum: int) -> str:
+    """SIGTERM, ..., SIGRTMIN+3 (the real-time signals have no names of their own)."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"SIGRTMIN+{signum - signal.SIGRTMIN}"
 
 
 def die_with_parent() -> None:

@@ -28,7 +28,7 @@ from wire.channel import Channel
 from wire.console import ConsoleProgress, survive_closed_output
 from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
-from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST
+from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST, signal_name
 from wire.rundir import RunDirError, overwrite_switch
 from wire.rundir import prepare as prepare_run_dir
 from wire.vcd import PIN_HOSTS, write_vcd
@@ -394,7 +394,7 @@ def main(argv=None) -> int:
     launcher.argv = list(argv)
 
     def on_signal(signum, _frame):
-        launcher.interrupted = signal.Signals(signum).name
+        launcher.interrupted = signal_name(signum)
     for sig in (signal.SIGINT, *ENDING_SIGNALS):
         signal.signal(sig, on_signal)
     wall0 = time.monotonic()

@@ -15,7 +15,9 @@ controller's last accepted readings, the active behaviour and the blackboard (di
   injects faults (wire/control.py); the hub passes a checked command to the world's control pipe.
 
 The server listens on 127.0.0.1 only, on a free port; at most MAX_CLIENTS streams at once (one
-more is answered 503). `python -m wire.view control RUN_DIR pause|resume|step [N]|speed K`
+more is answered 503), at most MAX_CONNECTIONS connections (one more is closed at once), and a
+connection whose first request has not come within REQUEST_TIMEOUT_S is closed: the server runs
+in the launcher, so a flood of connections or a slow client must cost it no descriptor. `python -m wire.view control RUN_DIR pause|resume|step [N]|speed K`
 sends a command to a live run, found through RUN_DIR/attach.json.
 """
 from __future__ import annotations
@@ -36,6 +38,8 @@ from pathlib import Path
 
 PAGE = Path(__file__).with_name("view_page") / "index.html"
 MAX_CLIENTS = 16
+MAX_CONNECTIONS = 64               # pages, their streams, commands
+REQUEST_TIMEOUT_S = 10.0           # a connection's first request arrives within this
 STREAM_HZ = 20
 MAX_BODY = 4096
 TRAIL_MAX = 50_000                 # trail points kept (20 a second: 40 virtual min at 1x)
@@ -103,7 +107,8 @@ class Hub:
         self.events: collections.deque = collections.deque(maxlen=EVENTS_KEPT)
         self.seq = 0                       # events received so far
         self.garbage = 0                   # datagrams that were not a tap's JSON
-        self.counts = {"pages": 0, "pages_refused": 0, "commands": 0, "commands_refused": 0}
+        self.counts = {"pages": 0, "pages_refused": 0, "commands": 0, "commands_refused": 0,
+                       "connections_refused": 0, "connections_timed_out": 0}
         self.ended = False
         self.clients = 0
         self.version = 0
@@ -250,18 +255,46 @@ def make_app(static: dict, hub: Hub | None = None):
                              Route("/api/control", control, methods=["POST"])])
 
 
+def bounded_http(counts: dict):
+    """uvicorn's h11 protocol with MAX_CONNECTIONS and REQUEST_TIMEOUT_S (module docstring)."""
+    from uvicorn.protocols.http.h11_impl import H11Protocol
+
+    class BoundedH11(H11Protocol):
+        refused = False
+
+        def connection_made(self, transport):
+            if len(self.connections) >= MAX_CONNECTIONS:
+                self.refused = True
+                counts["connections_refused"] = counts.get("connections_refused", 0) + 1
+                transport.abort()
+                return
+            super().connection_made(transport)
+            self.loop.call_later(REQUEST_TIMEOUT_S, self._first_request_due)
+
+        def _first_request_due(self):
+            if self.cycle is None and not self.transport.is_closing():
+                counts["connections_timed_out"] = counts.get("connections_timed_out", 0) + 1
+                self.transport.abort()
+
+        def connection_lost(self, exc):
+            if not self.refused:
+                super().connection_lost(exc)
+    return BoundedH11
+
+
 class Server:
     """uvicorn on 127.0.0.1 and a free port, in a thread (the launcher's or this CLI's)."""
 
-    def __init__(self, app, port: int = 0):
+    def __init__(self, app, port: int = 0, counts: dict | None = None):
         import uvicorn
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self.sock.bind(("127.0.0.1", port))
-        self.sock.listen(64)
+        self.sock.listen(MAX_CONNECTIONS)
         self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}/"
         config = uvicorn.Config(app, log_level="error", access_log=False, lifespan="off",
-                                timeout_graceful_shutdown=1)
+                                timeout_graceful_shutdown=1, backlog=MAX_CONNECTIONS,
+                                http=bounded_http({} if counts is None else counts))
         self.server = uvicorn.Server(config)
         self.thread = threading.Thread(target=self.server.run, kwargs={"sockets": [self.sock]},
                                        daemon=True, name="view-server")
@@ -294,7 +327,7 @@ class LiveView:
                   "seed": cfg.seed, "limit_s": cfg.limit_s, "ends_itself": MISSIONS[cfg.mission].ends_itself,
                   "live_faults": {w: sorted(KINDS[w]) for w in LIVE_WIRES}}
         self.hub = Hub(self.sock_address, static, self.control_w)
-        self.server = Server(make_app(static, self.hub)).start()
+        self.server = Server(make_app(static, self.hub), counts=self.hub.counts).start()
         self.url = self.server.url
 
     def child_started(self) -> None:

@@ -158,6 +158,26 @@ def test_a_stopped_board_is_named_by_the_watchdog_and_the_run_ends(tmp_path):
     assert_nothing_left(s, out)
 
 
+def test_the_watchdog_blames_no_process_when_the_whole_run_was_stopped(tmp_path):
+    """Ctrl-Z (or SIGSTOP to the group) then fg: the launcher was stopped too, so the wall time
+    of the pause is nobody's fault; a board stopped alone is still found (test above)."""
+    from wire import progress
+    from wire.watchdog import Watchdog
+    path = tmp_path / "progress"
+    progress.create(path)
+    world = progress.Progress(path, "world")
+    now = [0.0]
+    dog = Watchdog(path, 3.0, clock=lambda: now[0])
+    world.at(5_000_000, "boards' DONE")
+    assert dog.check({}) is None
+    now[0] = 60.0                                    # every process, the launcher too, stopped
+    assert dog.check({}) is None
+    for now[0] in (61.0, 62.0):                     # resumed, and then really stuck
+        assert dog.check({}) is None
+    now[0] = 63.0
+    assert dog.check({}).startswith("watchdog: no process advanced for 3 s")
+
+
 def steal_a_line_byte(line: str, controller: int, tries: int = 100) -> bytes:
     """Read what the controller has not read yet: stopped, it cannot win the race for the bytes
     the board has written (it reads a quantum's bytes when it begins the next one)."""

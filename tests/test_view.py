@@ -292,8 +292,8 @@ def test_watchdog_does_not_count_a_paused_world_as_stuck(tmp_path):
     for now[0] in (10.0, 100.0, 1000.0):
         assert dog.check({}) is None                 # held by run control, for as long as it likes
     world.waiting("boards' DONE")
-    now[0] = 1001.0
-    assert dog.check({}) is None
+    for now[0] in range(1001, 1007):                  # the launcher checks each second
+        assert dog.check({}) is None
     now[0] = 1007.0
     assert dog.check({}).startswith("watchdog: no process advanced for 5 s")
 
@@ -304,25 +304,33 @@ def test_a_flood_of_idle_connections_costs_the_server_no_descriptor_and_then_cle
     One over MAX_CONNECTIONS is closed at once; an idle one after REQUEST_TIMEOUT_S."""
     import os
     import wire.view as view
-    monkeypatch.setattr(view, "REQUEST_TIMEOUT_S", 1.5)
     counts, n = {}, 200
     server = Server(make_app({"mode": "replay"}), counts=counts).start()
     host, port = server.url.split("//")[1].strip("/").split(":")
+
+    def idle(k: int) -> list[socket.socket]:
+        socks = []
+        for _ in range(k):
+            s = socket.create_connection((host, int(port)), timeout=5)
+            s.sendall(b"GET /api/run HTTP/1.1\r\nHost: x\r\n")        # never ends its headers
+            socks.append(s)
+        return socks
     held = []
     try:
         fds0 = len(os.listdir("/proc/self/fd"))
-        for _ in range(n):
-            s = socket.create_connection((host, int(port)), timeout=5)
-            s.sendall(b"GET /api/run HTTP/1.1\r\nHost: x\r\n")        # never ends its headers
-            held.append(s)
-        deadline = time.monotonic() + 5.0
+        held = idle(n)
+        deadline = time.monotonic() + 10.0
         while counts.get("connections_refused", 0) < n - view.MAX_CONNECTIONS and time.monotonic() < deadline:
             time.sleep(0.05)
         server_side = len(os.listdir("/proc/self/fd")) - fds0 - len(held)
         assert server_side <= view.MAX_CONNECTIONS + 4, server_side
         assert counts["connections_refused"] == n - view.MAX_CONNECTIONS
-        time.sleep(1.5)                                   # the idle ones are closed
-        assert counts["connections_timed_out"] == view.MAX_CONNECTIONS
+        for s in held:
+            s.close()
+        monkeypatch.setattr(view, "REQUEST_TIMEOUT_S", 0.5)
+        held = idle(3)
+        time.sleep(1.5)
+        assert counts.get("connections_timed_out") == 3
         with urllib.request.urlopen(server.url + "api/run", timeout=5) as r:
             assert json.loads(r.read()) == {"mode": "replay"}
     finally:

@@ -4,7 +4,9 @@ It reads the processes' progress slots (wire/progress.py) about once a second. W
 has taken a step for `limit_s` of wall time, it names each one with its virtual time and what it
 waits for, and whether the OS has it stopped (SIGSTOP) or gone, so the run ends with outcome
 `failure` and that reason instead of hanging. The wall clock is read here only; it never changes
-what a run does, only whether a stuck run is ended.
+what a run does, only whether a stuck run is ended. A gap of LAUNCHER_GAP_S between two checks
+means the launcher was not running either (the whole run stopped: Ctrl-Z, SIGSTOP to the group,
+a suspended machine): the window starts again, so no process is blamed for the pause.
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ from pathlib import Path
 from wire import progress
 
 DEFAULT_LIMIT_S = 30.0
+LAUNCHER_GAP_S = 5.0      # the launcher checks each second; a longer gap: it was stopped itself
 
 
 def limit_for(speed: float, quantum_ns: int, limit_s: float = DEFAULT_LIMIT_S) -> float:
@@ -39,7 +42,7 @@ class Watchdog:
     def __init__(self, path: Path, limit_s: float, clock=time.monotonic):
         self.path, self.limit_s, self.clock = path, limit_s, clock
         self.beats = None
-        self.since = clock()
+        self.since = self.checked = clock()
         self.last: dict[str, dict] = {}
 
     def check(self, pids: dict[str, int | None]) -> str | None:
@@ -50,6 +53,10 @@ class Watchdog:
             return None
         beats = tuple(slot["beats"] for slot in self.last.values())
         now = self.clock()
+        gap, self.checked = now - self.checked, now
+        if gap > LAUNCHER_GAP_S:                  # the launcher itself was stopped
+            self.beats, self.since = beats, now
+            return None
         if self.last.get("world", {}).get("waiting") == "paused":   # held by run control
             self.beats, self.since = beats, now
             return None

@@ -169,6 +169,7 @@ def bad_after_hello(*packets):
 @pytest.mark.parametrize("packets,words", [
     ((b"\x99" * 12,), ("garbage", "0x99")),
     ((b"W\x01\x00\x03\x00",), ("5-byte packet",)),
+    ((rec("W", 1, 0x300, 1000) * 5462,), ("over the 65536-byte limit",)),     # 65 544 bytes
     ((rec("W", 1, 0x300, 2000) + rec("W", 1, 0x300, 1000),), ("1000 ns", "outside")),
     ((rec("W", 1, 0x300, Q1),), ("5000000 ns", "outside")),
     ((rec("R", 0, 0x300, 0) + rec("W", 1, 0x300, 1000),), ("read record not last",)),

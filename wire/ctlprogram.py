@@ -22,9 +22,9 @@ J objects: {"op": "console", "text"}, {"op": "event", "event": {"kind", ...}},
 {"op": "report", "key", "value"}, {"op": "task-returned", "task", "prio"}, {"op": "exit"} (the
 program ends, as by returning to DOS: reported, and the CPU is silent for the rest of the run).
 
-A program that breaks the protocol (garbage, a cycle outside its quantum or back in time, a read
-not last in its packet, hanging up, silence longer than `silence_s` wall seconds, or never
-connecting within CONTROLLER_WAIT) is reported as a protocol event on wire "controller-program"
+A program that breaks the protocol (garbage, a packet over MAX_PACKET bytes, a cycle outside its
+quantum or back in time, a read not last in its packet, hanging up, silence longer than
+`silence_s` wall seconds, or never connecting within CONTROLLER_WAIT) is reported as a protocol event on wire "controller-program"
 and ends the mission as a failure with that reason at the end of the quantum; the rest of the
 run stops cleanly, nothing hangs. The wall clock is read only to end such a broken case.
 """
@@ -180,9 +180,11 @@ class ProgramLink:
             raise ProgramError(f"silent for {self.silence_s:g} s of wall time (waiting for "
                                f"{waiting_for})")
         try:
-            pkt = self.sock.recv(MAX_PACKET)
+            pkt, _, flags, _ = self.sock.recvmsg(MAX_PACKET)
         except OSError as exc:
             raise ProgramError(f"hung up ({exc.strerror or exc})") from None
+        if flags & socket.MSG_TRUNC:            # the kernel cut it: never read as records
+            raise ProgramError(f"a packet over the {MAX_PACKET}-byte limit (waiting for {waiting_for})")
         if not pkt:
             raise ProgramError(f"hung up{self._how_it_ended()} (waiting for {waiting_for})")
         self.packets_in += 1

@@ -146,6 +146,18 @@ def test_counts_of_every_part_kept_and_every_missing_part_named(tmp_path):
     assert s["seed"] == 7 and s["mission"] == "wander" and s["room"] == "empty"
 
 
+def test_the_launcher_keeps_what_a_part_cut_short_by_a_kill_holds(tmp_path):
+    """A process killed while it wrote its part: the launcher once died of the truncated JSON line
+    (a traceback and no summary); it reads the parts as wire.summary does."""
+    from wire.sim import Launcher
+    from world.room import load_room
+    out = fake_run(tmp_path / "run")
+    launcher = Launcher(RunConfig(mission="wander", room="empty"), load_room("empty"), out)
+    stats, events = launcher.collect()
+    assert stats["controller"]["writes"] == 25 and stats["sonar-board"] == {} and stats["light-board"] == {}
+    assert [e["t"] for e in events["controller"]] == [0.5, 1.0]          # the lines before the cut
+
+
 def test_a_run_still_going_is_not_summarised(tmp_path):
     out = fake_run(tmp_path / "run")
     config = str((out / ".parts" / "config.json").resolve())

@@ -34,7 +34,7 @@ from wire.rundir import prepare as prepare_run_dir
 from wire.vcd import PIN_HOSTS, write_vcd
 from wire.vcd import load as load_pins
 from wire.summary import (build_summary, decide_outcome, given, merge_events, plot_run,
-                          protocol_count, write_events, write_summary)
+                          protocol_count, read_parts, write_events, write_summary)
 
 NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"]
 # numpy's OpenBLAS would start a thread per core in every process for nothing (no BLAS is used)
@@ -305,11 +305,9 @@ class Launcher:
         return next(n for n, p in self.procs.items() if p is proc)
 
     def collect(self) -> tuple[dict, dict]:
-        stats, events = {}, {}
-        for name in NAMES:
-            sf, ef = self.parts / f"{name}.stats.json", self.parts / f"{name}.events.jsonl"
-            stats[name] = json.loads(sf.read_text()) if sf.exists() else {}
-            events[name] = [json.loads(l) for l in ef.read_text().splitlines()] if ef.exists() else []
+        """Each process's stats and events; a part cut short by a kill while it was written keeps
+        what it holds (wire.summary.read_parts), never a traceback instead of the summary."""
+        stats, events, _ = read_parts(self.parts)
         return stats, events
 
 

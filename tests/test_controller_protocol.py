@@ -184,6 +184,30 @@ def test_a_client_that_breaks_the_rules_fails_the_mission(tmp_path, packets, wor
     assert_failed(host, link, *words)
 
 
+def test_a_program_that_prints_without_end_is_kept_to_its_budget_then_counted(tmp_path, monkeypatch):
+    import wire.ctlprogram as ctl
+    monkeypatch.setattr(ctl, "MAX_EVENT_BYTES", 10_000)
+    line = rec("J", t=1000) + json.dumps({"op": "console", "text": "x" * 1000}).encode()
+
+    def client(s):
+        hello(s)
+        quantum(s)
+        for _ in range(500):                       # 0.5 MB of console lines in one quantum
+            s.send(line)
+        s.send(rec("E", t=Q1))
+        quantum(s)
+        s.send(rec("E", t=Q2))
+        time.sleep(2)
+    host, link, _ = external(tmp_path, client)
+    run_two_quanta(link)
+    kinds = [e["kind"] for e in host.events.events]
+    assert kinds.count("console") == 10_000 // len(line)
+    dropped = [e for e in host.events.events if e.get("what") == "program-events-dropped"]
+    assert len(dropped) == 1 and dropped[0]["kept_bytes"] <= 10_000
+    assert link.stats()["events_dropped"] == 500 - kinds.count("console")
+    assert host.bb.mission_result is None and link.failed is None      # the run goes on
+
+
 def test_garbage_instead_of_hello(tmp_path):
     host, link, _ = external(tmp_path, lambda s: (s.send(b"GET / HTTP/1.1\r\n"), time.sleep(15)))
     run_two_quanta(link)

@@ -21,6 +21,8 @@ J objects: {"op": "console", "text"}, {"op": "event", "event": {"kind", ...}},
 {"op": "behaviour", "name"}, {"op": "result", "outcome", "reason"}, {"op": "packet", "d": [9]},
 {"op": "report", "key", "value"}, {"op": "task-returned", "task", "prio"}, {"op": "exit"} (the
 program ends, as by returning to DOS: reported, and the CPU is silent for the rest of the run).
+Console lines, events and task-returned reports are kept up to MAX_EVENT_BYTES (16 MiB of packets);
+after that they are counted (`events_dropped`) and one `program-events-dropped` event says so.
 
 A program that breaks the protocol (garbage, a packet over MAX_PACKET bytes, a cycle outside its
 quantum or back in time, a read not last in its packet, hanging up, silence longer than
@@ -46,6 +48,8 @@ from pathlib import Path
 REC = struct.Struct("<BBHq")
 VERSION = 1
 MAX_PACKET = 65536
+MAX_EVENT_BYTES = 16 << 20      # J console lines and events a program reports, kept; the rest counted
+_REPORTED = ("console", "event", "task-returned")
 WIRE = "controller-program"
 H, W, R, E, J = (ord(c) for c in "HWREJ")
 P, Q, A, S = (ord(c) for c in "PQAS")
@@ -86,6 +90,7 @@ class ProgramLink:
         self.exited = False                      # {"op": "exit"}: the program ended by itself
         self.round_trips = self.packets_in = self.quanta = 0
         self.reports: dict = {}
+        self.event_bytes = self.events_dropped = 0
         self.program_cpu_s = None                # CONTROLLER=c: the program's own CPU, at close
         self._tmp = None
         self.socket_path = None
@@ -289,10 +294,24 @@ class ProgramLink:
         handler = _HOOKS.get(op)
         if handler is None:
             raise ProgramError(f"unknown J op {str(op)[:40]!r}")
+        if op in _REPORTED and not self._keep(len(pkt), t):
+            return
         try:
             handler(self, round(t / 1e9, 9), msg)
         except (KeyError, TypeError, ValueError) as exc:
             raise ProgramError(f"a {op} message without what it needs ({exc})") from None
+
+    def _keep(self, size: int, t: int) -> bool:
+        """Whether a reported line or event is kept: the first MAX_EVENT_BYTES of them are, the
+        rest counted (a program printing without end must not fill the controller's memory)."""
+        if self.event_bytes + size <= MAX_EVENT_BYTES:
+            self.event_bytes += size
+            return True
+        self.events_dropped += 1
+        if self.events_dropped == 1:
+            self.host.events({"kind": "protocol", "wire": WIRE, "what": "program-events-dropped",
+                              "kept_bytes": self.event_bytes, "t": round(t / 1e9, 9)})
+        return False
 
     def _fail(self, reason: str) -> None:
         self.failed = reason
@@ -323,7 +342,7 @@ class ProgramLink:
         return {"controller": self.mode, "executable": self.cfg.program_exe, "quanta": self.quanta,
                 "read_round_trips": self.round_trips, "packets_in": self.packets_in,
                 "program_cpu_s": self.program_cpu_s,
-                "failed": self.failed, "exited": self.exited}
+                "failed": self.failed, "exited": self.exited, "events_dropped": self.events_dropped}
 
 
 def _cleanup(proc, listener, socket_path, socks) -> None:

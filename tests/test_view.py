@@ -292,9 +292,9 @@ def test_watchdog_does_not_count_a_paused_world_as_stuck(tmp_path):
     for now[0] in (10.0, 100.0, 1000.0):
         assert dog.check({}) is None                 # held by run control, for as long as it likes
     world.waiting("boards' DONE")
-    for now[0] in range(1001, 1007):                  # the launcher checks each second
+    for now[0] in range(1001, 1006):                  # the launcher checks each second
         assert dog.check({}) is None
-    now[0] = 1007.0
+    now[0] = 1006.0                                   # 5 s since the slot last changed (1001)
     assert dog.check({}).startswith("watchdog: no process advanced for 5 s")
 
 
@@ -337,3 +337,13 @@ def test_a_flood_of_idle_connections_costs_the_server_no_descriptor_and_then_cle
         for s in held:
             s.close()
         server.stop()
+
+
+def test_a_replay_skips_event_lines_that_are_not_events(tmp_path):
+    """A non-UTF-8 line in events.jsonl once ended `python -m wire.view RUN` with a traceback."""
+    from wire.inproc import run_inprocess
+    out = tmp_path / "run"
+    run_inprocess("wander", "empty", seed=1, until_s=2, out_dir=out)
+    good = (out / "events.jsonl").read_bytes().splitlines()
+    (out / "events.jsonl").write_bytes(b"\n".join([good[0], b"\xff\xfe garbage", b"[1, 2]", *good[1:], b'{"t": 1']))
+    assert replay_payload(out)["events"] == [json.loads(line) for line in good]

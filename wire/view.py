@@ -77,15 +77,17 @@ def replay_payload(run_dir: Path) -> dict:
     events = []
     ev_file = run_dir / "events.jsonl"
     if ev_file.is_file():
-        with open(ev_file) as fh:
+        with open(ev_file, "rb") as fh:         # a line that is not UTF-8 JSON of an event is skipped
             for line in fh:
                 if len(events) >= REPLAY_EVENTS_MAX:
                     break
                 try:
-                    events.append(json.loads(line))
+                    ev = json.loads(line)
                 except ValueError:
                     continue
-    sensor7 = int((s.get("inputs") or {}).get("SENSOR7") or 300)
+                if isinstance(ev, dict):
+                    events.append(ev)
+    sensor7 = 315 if str((s.get("inputs") or {}).get("SENSOR7")).strip() == "315" else 300
     return {"mode": "replay", **room_payload(room, sensor7),
             "summary": s, "mission": s.get("mission"), "seed": s.get("seed"),
             "trajectory": [[*p, b] for p, b in zip(run.traj, behaviours)],

@@ -507,6 +507,8 @@ def sim(*args, cwd=ROOT):
     (["FAULTS={faults}"], "fault[0]: must be a table"),
     (["MISSION=navigate", "MAP={map}"], "MAP="),
     (["MISSION=fuzzy", "ROOM=obstacles", "PARAMS=fuzzy_rules=foo"], "PARAMS: fuzzy_rules='foo': must be one of"),
+    (["MISSION=fuzzy", "ROOM=obstacles", "TARGET=50,50"], "TARGET=50,50: the point (50.000, 50.000) is not on the floor"),
+    (["MISSION=fuzzy", "ROOM=obstacles", "TARGET=2.1,1.25"], "TARGET=2.1,1.25: the point (2.100, 1.250) is inside obstacle[0]"),
 ])
 def test_bad_input_end_to_end_is_exit_2_one_line_and_nothing_started(tmp_path, args, words):
     room = tmp_path / "room.toml"

@@ -330,7 +330,7 @@ def command_started_at() -> float:
 def input_problem(cfg, room) -> str | None:
     """What makes these variables unusable in this room, found before anything starts."""
     from controller.mapfile import read_location_map
-    from world.room import pose_problem
+    from world.room import pose_problem, target_problem
     if cfg.start:
         problem = pose_problem(room, cfg.start[0], cfg.start[1])
         if problem:
@@ -338,6 +338,12 @@ def input_problem(cfg, room) -> str | None:
     if cfg.mission == "fuzzy" and cfg.target is None and room.target is None:
         return (f"TARGET: not given, and ROOM={cfg.room} has no [target] (MISSION=fuzzy needs one: "
                 f"TARGET=x,y in metres, or a room with a target, e.g. ROOM=obstacles)")
+    if cfg.mission == "fuzzy":          # a target no robot can reach: a run to its limit for nothing
+        target = cfg.target or room.target
+        problem = target_problem(room, target[0], target[1])
+        if problem:
+            given = f"TARGET={target[0]:g},{target[1]:g}" if cfg.target else f"ROOM={cfg.room}'s [target]"
+            return f"{given}: {problem}; the robot cannot reach it"
     if cfg.mission == "navigate":
         try:
             nodes = read_location_map(cfg.map_path)

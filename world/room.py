@@ -360,11 +360,32 @@ def pose_problem(room: Room, x: float, y: float) -> str | None:
             return f"{at} overlaps {ob.source}"
         if ob.shape == "box" and _inside((x, y), ob.corners()):
             return f"{at} is inside {ob.source}"
-    rings = [p["points"] for p in room.polylines if p["closed"] and len(p["points"]) > 2]
-    bounded = any(_bbox(r) == tuple(room.bounds) for r in rings)     # a closed outer wall
-    if sum(_inside((x, y), r) for r in rings) % 2 != bounded:        # pillars inside it: even-odd
+    if not _on_floor(room, x, y):
         return f"{at} is not on the floor (outside the room's walls or inside a closed wall)"
     return None
+
+
+def target_problem(room: Room, x: float, y: float) -> str | None:
+    """Why no robot can come near the point (x, y) (a fuzzy target), or None: it lies inside an
+    obstacle, or off the floor farther than the robot's radius from every wall (a target on a
+    wall or just behind it is left to the mission: the robot stops beside it)."""
+    at = f"the point ({x:.3f}, {y:.3f})"
+    for ob in room.obstacles:
+        if (math.dist((x, y), ob.centre) < ob.radius if ob.shape == "circle"
+                else _inside((x, y), ob.corners())):
+            return f"{at} is inside {ob.source}"
+    if any(_point_segment_distance((x, y), w.a, w.b) < ROBOT_RADIUS_M for w in room.segments()):
+        return None
+    if not _on_floor(room, x, y):
+        return f"{at} is not on the floor (outside the room's walls or inside a closed wall)"
+    return None
+
+
+def _on_floor(room: Room, x: float, y: float) -> bool:
+    """Inside the closed outer wall and outside any closed wall within it (even-odd)."""
+    rings = [p["points"] for p in room.polylines if p["closed"] and len(p["points"]) > 2]
+    bounded = any(_bbox(r) == tuple(room.bounds) for r in rings)     # a closed outer wall
+    return sum(_inside((x, y), r) for r in rings) % 2 == bounded     # pillars inside it: even-odd
 
 
 def _bbox(ring) -> tuple[float, float, float, float]:

@@ -221,6 +221,29 @@ def test_a_second_reader_on_the_sonar_line_is_reported_and_the_run_goes_on(tmp_p
     assert accepted_after                             # later packets still parse
 
 
+def test_a_second_tool_that_changes_the_line_settings_is_undone_and_the_run_keeps_pace(tmp_path):
+    """`stty -F <line> sane` (what a terminal program does on opening the line) once turned on
+    line editing on the pty everyone shares: the controller then waited 5 s for each packet and
+    a 60 s run would have taken hours. The controller puts raw mode back and says so."""
+    out = tmp_path / "run"
+    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=60", f"OUT={out}")
+    try:
+        line = printed_path(p, "sonar line")
+        wait_virtual(out, 3.0)
+        subprocess.run(["stty", "-F", line, "sane"], check=True, timeout=10)
+        p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, (summary(out)["outcome"], summary(out)["reason"])
+    assert summary(out)["virtual_seconds"] == 60.0
+    changed = [e for e in events(out) if e.get("what") == "line-settings-changed"]
+    assert len(changed) == 1 and changed[0]["wire"] == "sonar-serial"
+    accepted_after = [row for row in (out / "sonar.csv").read_text().splitlines()[1:]
+                      if float(row.split(",")[0]) > changed[0]["t"] + 1.0]
+    assert len(accepted_after) > 50                   # packets parse on: ~2.3 a second
+
+
 def test_speed_1_holds_real_time_within_one_per_cent(tmp_path):
     """SPEED paces on an absolute schedule (a late quantum is caught up, never carried as drift):
     ten virtual seconds take ten wall seconds from the first quantum to the last."""

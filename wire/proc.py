@@ -138,12 +138,17 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         host.progress = progress
         return host, lambda: run_light(host, world, bus, progress), None
     from wire.busmaster import RemoteBoard
-    from wire.hosts.controller import ControllerHost, open_line_client, read_exactly, run_controller
-    line_fd = open_line_client(line)
+    from wire.hosts.controller import ControllerHost, LineClient, run_controller
+    line_client = LineClient(line)
     targets = {"locomotion-board": RemoteBoard(ch("bus-locomotion", "locomotion")),
                "light-board": RemoteBoard(ch("bus-light", "light"), posted=False)}
     host = ControllerHost(cfg, room(), out if cfg.trace else None, targets,
-                          line_in=lambda n: read_exactly(line_fd, n), hold=True)
+                          line_in=line_client.read, hold=True)
+
+    def settings_restored(n: int) -> None:        # another tool changed the line's settings
+        if n <= 100:                              # the first 100 times an event, then only counted
+            host.events.protocol("sonar-serial", "line-settings-changed", restored=n)
+    line_client.on_restored = settings_restored
     host.progress = progress
     monitor = None
     if cfg.trace:

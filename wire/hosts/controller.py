@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import select
+import termios
 import tty
 from collections import deque
 from pathlib import Path
@@ -350,10 +351,27 @@ def _world_stop(world: Channel, progress) -> tuple[int, str]:
             return m.parse_stop(msg)
 
 
-def open_line_client(path: str) -> int:
-    fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
-    tty.setraw(fd)
-    return fd
+class LineClient:
+    """The controller's end of the sonar line pty, kept raw. A pty's settings are shared by all
+    who open it, so a second tool on the line (`stty sane`, a terminal program) could turn on
+    line editing (reads then wait for a newline: 5 s per quantum, a run that crawls), echo or CR
+    translation. Each read checks the settings first and puts raw mode back; `on_restored(n)`
+    reports it (the host: a `line-settings-changed` protocol event)."""
+
+    def __init__(self, path: str, on_restored=None):
+        self.fd = os.open(path, os.O_RDWR | os.O_NOCTTY)
+        tty.setraw(self.fd)
+        self.raw = termios.tcgetattr(self.fd)
+        self.restored = 0
+        self.on_restored = on_restored
+
+    def read(self, n: int) -> bytes:
+        if termios.tcgetattr(self.fd) != self.raw:
+            termios.tcsetattr(self.fd, termios.TCSANOW, self.raw)
+            self.restored += 1
+            if self.on_restored is not None:
+                self.on_restored(self.restored)
+        return read_exactly(self.fd, n)
 
 
 LINE_WAIT_S = 5.0     # wall time to wait for bytes the board has already written

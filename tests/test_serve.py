@@ -327,3 +327,27 @@ def test_the_sonar_line_drops_its_oldest_bytes_when_nobody_reads_and_never_block
         assert got.endswith(b"S123E") and len(got) + line.dropped == 200 * len(chunk) + 5
     finally:
         line.close()
+
+
+def test_a_reader_that_closes_the_servers_output_does_not_end_the_serving(tmp_path):
+    """`python -m wire.serve ... 2>&1 | head -1`: the server once died at its first client line."""
+    path = tmp_path / "bus.sock"
+    p = subprocess.Popen([sys.executable, "-m", "wire.serve", "locomotion", "--bus", str(path)], cwd=ROOT,
+                         stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        assert p.stdout.readline().startswith(b"bus ")
+        p.stdout.close()
+        for _ in range(3):                        # each bad client is a line to the closed pipe
+            s = connect(path)
+            s.send(b"x" * 13)
+            assert s.recv(200).startswith(b"!error packet-length")
+            s.close()
+        s = connect(path)
+        s.send(rec(R, 5))
+        assert s.recv(10) == b"\xff"               # the next client is served
+        s.close()
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=20) == 0
+    finally:
+        if p.poll() is None:
+            p.kill()

@@ -374,6 +374,8 @@ def _events_file(path: str | None):
 
 
 def main(argv=None) -> int:
+    from wire.console import survive_closed_output
+    survive_closed_output()              # a reader that closed our output must not end the serving
     signal.signal(signal.SIGTERM, _raise_stop)
     signal.signal(signal.SIGINT, _raise_stop)
     server = None

@@ -323,6 +323,8 @@ def wait_for_processes(out: Path, wait_s: float) -> list[int]:
 
 
 def main(argv=None) -> int:
+    from wire.console import survive_closed_output
+    survive_closed_output()
     ap = argparse.ArgumentParser(prog="python -m wire.summary",
                                  description="Write summary.json for a run whose launcher died, from OUT/.parts/.")
     ap.add_argument("out", help="the run directory")

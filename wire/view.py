@@ -381,6 +381,8 @@ def control_command(words: list[str]) -> dict:
 
 
 def main(argv=None) -> int:
+    from wire.console import survive_closed_output
+    survive_closed_output()
     argv = sys.argv[1:] if argv is None else argv
     if argv[:1] == ["control"]:
         from wire.config import ConfigError

@@ -31,6 +31,8 @@ def parse(argv):
 
 
 def main(argv=None) -> int:
+    from wire.console import survive_closed_output
+    survive_closed_output()              # `... | head` must not end a campaign before its report
     a = parse(sys.argv[1:] if argv is None else argv)
     try:
         workers = None

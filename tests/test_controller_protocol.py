@@ -170,6 +170,7 @@ def bad_after_hello(*packets):
     ((b"\x99" * 12,), ("garbage", "0x99")),
     ((b"W\x01\x00\x03\x00",), ("5-byte packet",)),
     ((rec("W", 1, 0x300, 1000) * 5462,), ("over the 65536-byte limit",)),     # 65 544 bytes
+    ((rec("W", 1, 0x300, 0) * 5000,) * 5, ("more than 24096 bus cycles", "it never ends")),   # one time stamp
     ((rec("W", 1, 0x300, 2000) + rec("W", 1, 0x300, 1000),), ("1000 ns", "outside")),
     ((rec("W", 1, 0x300, Q1),), ("5000000 ns", "outside")),
     ((rec("R", 0, 0x300, 0) + rec("W", 1, 0x300, 1000),), ("read record not last",)),
@@ -362,3 +363,33 @@ def test_a_program_that_does_not_compile(tmp_path):
     r = sim("CONTROLLER=c", f"PROGRAM={src}", f"OUT={tmp_path / 'x'}")
     assert r.returncode == 2 and "unused variable" in r.stderr
     assert r.stderr.strip().splitlines()[-1] == f"sim: PROGRAM={src}: does not build with the runtime (compiler output above)"
+
+
+@needs_gcc
+def test_ctrl_c_while_the_program_builds_is_one_line_and_nothing_started(tmp_path):
+    """Ctrl-C before the run starts (here during the C build) once ended in a KeyboardInterrupt
+    traceback; now one line, exit 1, no run directory."""
+    import signal
+    prog = tmp_path / f"ctrlc{os.getpid()}"
+    shutil.copytree(REPO / "controller" / "c" / "thesis", prog)
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "wire.sim", "MISSION=cruise", "ROOM=empty", "UNTIL=2",
+                          "CONTROLLER=c", f"PROGRAM={prog}", f"OUT={out}"], cwd=REPO,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 60
+        while not subprocess.run(["pgrep", "-f", f"C_PROGRAM={prog}"], capture_output=True).stdout:
+            assert time.monotonic() < deadline and p.poll() is None, "the build never started"
+            time.sleep(0.01)
+        p.send_signal(signal.SIGINT)                      # while make builds the program
+        _, err = p.communicate(timeout=60)
+    finally:
+        if p.poll() is None:
+            p.kill()
+        deadline = time.monotonic() + 60                  # the compiler make left finishes
+        while subprocess.run(["pgrep", "-f", str(prog)], capture_output=True).stdout and time.monotonic() < deadline:
+            time.sleep(0.05)
+        (REPO / "build" / "c" / prog.name).unlink(missing_ok=True)
+    assert p.returncode == 1, err
+    assert err.splitlines()[-1] == "sim: interrupted before the run started; nothing was started", err
+    assert "Traceback" not in err and not out.exists()

@@ -360,6 +360,20 @@ def main(argv=None) -> int:
     if argv and argv[0] in ("-h", "--help"):
         print(help_text())
         return 0
+    try:                             # Ctrl-C while the inputs are checked or a C program builds
+        ready = prepare(argv)
+    except KeyboardInterrupt:
+        print("sim: interrupted before the run started; nothing was started", file=sys.stderr)
+        return 1
+    if isinstance(ready, int):
+        return ready
+    cfg, room, out = ready
+    return run(cfg, room, out, argv)
+
+
+def prepare(argv: list[str]):
+    """The checked configuration, the room and the fresh run directory, or the exit status 2 of
+    bad input (its one line printed): everything before a process starts."""
     from world.room import RoomError, load_room
     try:
         cfg = from_variables(parse_argv(argv))
@@ -394,6 +408,11 @@ def main(argv=None) -> int:
         print(f"sim: OUT={out}: too long for the program's socket controller.sock (AF_UNIX paths "
               f"hold 107 bytes); give a shorter OUT", file=sys.stderr)
         return 2
+    return cfg, room, out
+
+
+def run(cfg, room, out: Path, argv: list[str]) -> int:
+    """The run itself: the processes started, supervised and ended, the run directory written."""
     launcher = Launcher(cfg, room, out)
     launcher.argv = list(argv)
 

@@ -25,10 +25,12 @@ Console lines, events and task-returned reports are kept up to MAX_EVENT_BYTES (
 after that they are counted (`events_dropped`) and one `program-events-dropped` event says so.
 
 A program that breaks the protocol (garbage, a packet over MAX_PACKET bytes, a cycle outside its
-quantum or back in time, a read not last in its packet, hanging up, silence longer than
-`silence_s` wall seconds, or never connecting within CONTROLLER_WAIT) is reported as a protocol event on wire "controller-program"
-and ends the mission as a failure with that reason at the end of the quantum; the rest of the
-run stops cleanly, nothing hangs. The wall clock is read only to end such a broken case.
+quantum or back in time, a read not last in its packet, a quantum it never ends (more than four
+times the bus cycles it can hold at io_cycle_ns each, or MAX_NOTES_PER_QUANTUM J packets),
+hanging up, silence longer than `silence_s` wall seconds, or never connecting within
+CONTROLLER_WAIT) is reported as a protocol event on wire "controller-program" and ends the
+mission as a failure with that reason at the end of the quantum; the rest of the run stops
+cleanly, nothing hangs. The wall clock is read only to end such a broken case.
 """
 from __future__ import annotations
 
@@ -49,6 +51,7 @@ REC = struct.Struct("<BBHq")
 VERSION = 1
 MAX_PACKET = 65536
 MAX_EVENT_BYTES = 16 << 20      # J console lines and events a program reports, kept; the rest counted
+MAX_NOTES_PER_QUANTUM = 100_000  # J packets in one quantum: more is a program that never ends it
 _REPORTED = ("console", "event", "task-returned")
 WIRE = "controller-program"
 H, W, R, E, J = (ord(c) for c in "HWREJ")
@@ -229,9 +232,17 @@ class ProgramLink:
     def _quantum(self, t1: int) -> None:
         self._send(REC.pack(Q, 0, 0, t1))
         host = self.host
+        # an I/O takes io_cycle_ns: four times the cycles the quantum holds is a program that
+        # never ends it (a flood at one time stamp), refused at once rather than by the watchdog
+        limit = 4 * max(0, t1 - self.now_ns) // max(1, self.params["rt.io_cycle_ns"]) + 4096
+        cycles = notes = 0
         while True:
             pkt = self._recv(f"the end of the quantum ending at {t1} ns")
             if pkt[0] == J:
+                notes += 1
+                if notes > MAX_NOTES_PER_QUANTUM:
+                    raise ProgramError(f"more than {MAX_NOTES_PER_QUANTUM} J packets in the quantum "
+                                       f"ending at {t1} ns (it never ends)")
                 self._json(pkt)
                 if self.exited:
                     self.close()
@@ -243,6 +254,10 @@ class ProgramLink:
             writes = []
             records = list(REC.iter_unpack(pkt))
             last = len(records) - 1
+            cycles += len(records)
+            if cycles > limit:
+                raise ProgramError(f"more than {limit} bus cycles in the quantum ending at {t1} ns "
+                                   f"(an I/O takes {self.params['rt.io_cycle_ns']} ns: it never ends)")
             for i, (kind, value, address, t) in enumerate(records):
                 if kind == W:
                     self._check_time(t, t1, "write")

@@ -176,6 +176,8 @@ def test_run_directory_is_0700_under_umask_000(overwritten_run):
     r, out, _ = overwritten_run
     assert r.returncode == 0, r.stderr
     assert mode(out) == 0o700
+    # and what the run writes into it is its owner's alone too (attach.json was 0666)
+    assert {p.name: oct(mode(p)) for p in out.rglob("*") if mode(p) & 0o077} == {}
 
 
 def test_overwrite_refused_while_a_run_still_works_in_out(tmp_path):

@@ -413,6 +413,7 @@ def prepare(argv: list[str]):
 
 def run(cfg, room, out: Path, argv: list[str]) -> int:
     """The run itself: the processes started, supervised and ended, the run directory written."""
+    os.umask(0o077)                  # the run's files (and the processes') are the owner's alone
     launcher = Launcher(cfg, room, out)
     launcher.argv = list(argv)
 

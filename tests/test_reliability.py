@@ -8,12 +8,14 @@ import os
 import re
 import signal
 import subprocess
+import sys
 import time
 from pathlib import Path
 
 import pytest
 
-from tests.test_sim import alive, assert_nothing_left, printed_path, start_sim, summary
+from tests.test_sim import ROOT, alive, assert_nothing_left, printed_path, start_sim, summary
+from wire.proc import EXIT_PEER_LOST, signal_name
 
 NAMES = ("world", "sonar-board", "locomotion-board", "light-board", "controller")
 
@@ -63,6 +65,18 @@ def events(out: Path) -> list[dict]:
 @pytest.mark.parametrize("name", NAMES)
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL, signal.SIGHUP])
 def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_path):
+    signalled_process_keeps_the_record(name, sig, tmp_path)
+
+
+# signals whose default action ends a process silently: SIGIO, SIGPWR, SIGXCPU, the real-time
+# ones once cost the controller its bus counts and sonar.csv
+@pytest.mark.parametrize("name,sig", [("controller", signal.SIGIO), ("controller", signal.SIGRTMIN + 2),
+                                      ("sonar-board", signal.SIGPWR), ("world", signal.SIGXCPU)])
+def test_every_signal_a_process_can_catch_keeps_its_record(name, sig, tmp_path):
+    signalled_process_keeps_the_record(name, sig, tmp_path)
+
+
+def signalled_process_keeps_the_record(name, sig, tmp_path):
     out = tmp_path / "run"
     def kill(_):
         pid = pid_of(out, name)
@@ -85,15 +99,39 @@ def test_a_signal_to_any_process_ends_the_run_with_its_record(name, sig, tmp_pat
     assert_nothing_left(s, out)
 
 
-@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP, signal.SIGRTMIN + 1])
 def test_a_signal_to_the_launcher_ends_every_process_with_the_record(sig, tmp_path):
     out = tmp_path / "run"
     p = interrupted_run(out, lambda p: (wait_virtual(out, 3.0), p.send_signal(sig)))
     assert p.returncode == 1
     s = summary(out)
-    assert s["outcome"] == "failure" and signal.Signals(sig).name in s["reason"]
+    assert s["outcome"] == "failure" and f"interrupted by {signal_name(sig)}" == s["reason"], s["reason"]
     assert s["virtual_seconds"] >= 3.0 and s["bus"]["writes"] > 0
     assert (out / "sonar.csv").exists() and (out / "trajectory.csv").exists()
+    assert_nothing_left(s, out)
+
+
+def test_a_reader_that_closes_the_output_costs_the_run_nothing(tmp_path):
+    """`make sim | head -1`: the launcher and the processes write on into a closed pipe (the
+    launcher once died of EPIPE at its second line, leaving no summary)."""
+    out = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "wire.sim", "MISSION=wander", "ROOM=empty", "UNTIL=600",
+                          f"OUT={out}"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        assert p.stdout.readline().startswith(b"run directory:")
+        p.stdout.close()                                  # as head -1 does
+        wait_virtual(out, 3.0)
+        os.kill(pid_of(out, "light-board"), signal.SIGTERM)   # its neighbours print to the pipe
+        p.wait(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 1
+    s = summary(out)
+    assert s["reason"] == f"light-board process died (exit status {128 + signal.SIGTERM})", s["reason"]
+    exits = {e["name"]: e["exit_code"] for e in events(out) if e["kind"] == "process"}
+    assert set(exits.values()) <= {0, EXIT_PEER_LOST, 128 + signal.SIGTERM}, exits
+    assert s["bus"]["writes"] > 0 and (out / "sonar.csv").exists()
     assert_nothing_left(s, out)
 
 
@@ -118,6 +156,26 @@ def test_a_stopped_board_is_named_by_the_watchdog_and_the_run_ends(tmp_path):
     assert "world at" in s["reason"] and "waiting for" in s["reason"]
     assert "watchdog" in err
     assert_nothing_left(s, out)
+
+
+def test_the_watchdog_blames_no_process_when_the_whole_run_was_stopped(tmp_path):
+    """Ctrl-Z (or SIGSTOP to the group) then fg: the launcher was stopped too, so the wall time
+    of the pause is nobody's fault; a board stopped alone is still found (test above)."""
+    from wire import progress
+    from wire.watchdog import Watchdog
+    path = tmp_path / "progress"
+    progress.create(path)
+    world = progress.Progress(path, "world")
+    now = [0.0]
+    dog = Watchdog(path, 3.0, clock=lambda: now[0])
+    world.at(5_000_000, "boards' DONE")
+    assert dog.check({}) is None
+    now[0] = 60.0                                    # every process, the launcher too, stopped
+    assert dog.check({}) is None
+    for now[0] in (61.0, 62.0):                     # resumed, and then really stuck
+        assert dog.check({}) is None
+    now[0] = 63.0
+    assert dog.check({}).startswith("watchdog: no process advanced for 3 s")
 
 
 def steal_a_line_byte(line: str, controller: int, tries: int = 100) -> bytes:
@@ -161,6 +219,29 @@ def test_a_second_reader_on_the_sonar_line_is_reported_and_the_run_goes_on(tmp_p
     accepted_after = [row for row in (out / "sonar.csv").read_text().splitlines()[1:]
                       if float(row.split(",")[0]) > lost[0]["t"] + 1.0]
     assert accepted_after                             # later packets still parse
+
+
+def test_a_second_tool_that_changes_the_line_settings_is_undone_and_the_run_keeps_pace(tmp_path):
+    """`stty -F <line> sane` (what a terminal program does on opening the line) once turned on
+    line editing on the pty everyone shares: the controller then waited 5 s for each packet and
+    a 60 s run would have taken hours. The controller puts raw mode back and says so."""
+    out = tmp_path / "run"
+    p = start_sim("MISSION=wander", "ROOM=empty", "UNTIL=60", f"OUT={out}")
+    try:
+        line = printed_path(p, "sonar line")
+        wait_virtual(out, 3.0)
+        subprocess.run(["stty", "-F", line, "sane"], check=True, timeout=10)
+        p.communicate(timeout=90)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert p.returncode == 0, (summary(out)["outcome"], summary(out)["reason"])
+    assert summary(out)["virtual_seconds"] == 60.0
+    changed = [e for e in events(out) if e.get("what") == "line-settings-changed"]
+    assert len(changed) == 1 and changed[0]["wire"] == "sonar-serial"
+    accepted_after = [row for row in (out / "sonar.csv").read_text().splitlines()[1:]
+                      if float(row.split(",")[0]) > changed[0]["t"] + 1.0]
+    assert len(accepted_after) > 50                   # packets parse on: ~2.3 a second
 
 
 def test_speed_1_holds_real_time_within_one_per_cent(tmp_path):

@@ -21,12 +21,16 @@ J objects: {"op": "console", "text"}, {"op": "event", "event": {"kind", ...}},
 {"op": "behaviour", "name"}, {"op": "result", "outcome", "reason"}, {"op": "packet", "d": [9]},
 {"op": "report", "key", "value"}, {"op": "task-returned", "task", "prio"}, {"op": "exit"} (the
 program ends, as by returning to DOS: reported, and the CPU is silent for the rest of the run).
+Console lines, events and task-returned reports are kept up to MAX_EVENT_BYTES (16 MiB of packets);
+after that they are counted (`events_dropped`) and one `program-events-dropped` event says so.
 
-A program that breaks the protocol (garbage, a cycle outside its quantum or back in time, a read
-not last in its packet, hanging up, silence longer than `silence_s` wall seconds, or never
-connecting within CONTROLLER_WAIT) is reported as a protocol event on wire "controller-program"
-and ends the mission as a failure with that reason at the end of the quantum; the rest of the
-run stops cleanly, nothing hangs. The wall clock is read only to end such a broken case.
+A program that breaks the protocol (garbage, a packet over MAX_PACKET bytes, a cycle outside its
+quantum or back in time, a read not last in its packet, a quantum it never ends (more than four
+times the bus cycles it can hold at io_cycle_ns each, or MAX_NOTES_PER_QUANTUM J packets),
+hanging up, silence longer than `silence_s` wall seconds, or never connecting within
+CONTROLLER_WAIT) is reported as a protocol event on wire "controller-program" and ends the
+mission as a failure with that reason at the end of the quantum; the rest of the run stops
+cleanly, nothing hangs. The wall clock is read only to end such a broken case.
 """
 from __future__ import annotations
 
@@ -46,6 +50,9 @@ from pathlib import Path
 REC = struct.Struct("<BBHq")
 VERSION = 1
 MAX_PACKET = 65536
+MAX_EVENT_BYTES = 16 << 20      # J console lines and events a program reports, kept; the rest counted
+MAX_NOTES_PER_QUANTUM = 100_000  # J packets in one quantum: more is a program that never ends it
+_REPORTED = ("console", "event", "task-returned")
 WIRE = "controller-program"
 H, W, R, E, J = (ord(c) for c in "HWREJ")
 P, Q, A, S = (ord(c) for c in "PQAS")
@@ -86,6 +93,7 @@ class ProgramLink:
         self.exited = False                      # {"op": "exit"}: the program ended by itself
         self.round_trips = self.packets_in = self.quanta = 0
         self.reports: dict = {}
+        self.event_bytes = self.events_dropped = 0
         self.program_cpu_s = None                # CONTROLLER=c: the program's own CPU, at close
         self._tmp = None
         self.socket_path = None
@@ -180,9 +188,11 @@ class ProgramLink:
             raise ProgramError(f"silent for {self.silence_s:g} s of wall time (waiting for "
                                f"{waiting_for})")
         try:
-            pkt = self.sock.recv(MAX_PACKET)
+            pkt, _, flags, _ = self.sock.recvmsg(MAX_PACKET)
         except OSError as exc:
             raise ProgramError(f"hung up ({exc.strerror or exc})") from None
+        if flags & socket.MSG_TRUNC:            # the kernel cut it: never read as records
+            raise ProgramError(f"a packet over the {MAX_PACKET}-byte limit (waiting for {waiting_for})")
         if not pkt:
             raise ProgramError(f"hung up{self._how_it_ended()} (waiting for {waiting_for})")
         self.packets_in += 1
@@ -222,9 +232,17 @@ class ProgramLink:
     def _quantum(self, t1: int) -> None:
         self._send(REC.pack(Q, 0, 0, t1))
         host = self.host
+        # an I/O takes io_cycle_ns: four times the cycles the quantum holds is a program that
+        # never ends it (a flood at one time stamp), refused at once rather than by the watchdog
+        limit = 4 * max(0, t1 - self.now_ns) // max(1, self.params["rt.io_cycle_ns"]) + 4096
+        cycles = notes = 0
         while True:
             pkt = self._recv(f"the end of the quantum ending at {t1} ns")
             if pkt[0] == J:
+                notes += 1
+                if notes > MAX_NOTES_PER_QUANTUM:
+                    raise ProgramError(f"more than {MAX_NOTES_PER_QUANTUM} J packets in the quantum "
+                                       f"ending at {t1} ns (it never ends)")
                 self._json(pkt)
                 if self.exited:
                     self.close()
@@ -236,6 +254,10 @@ class ProgramLink:
             writes = []
             records = list(REC.iter_unpack(pkt))
             last = len(records) - 1
+            cycles += len(records)
+            if cycles > limit:
+                raise ProgramError(f"more than {limit} bus cycles in the quantum ending at {t1} ns "
+                                   f"(an I/O takes {self.params['rt.io_cycle_ns']} ns: it never ends)")
             for i, (kind, value, address, t) in enumerate(records):
                 if kind == W:
                     self._check_time(t, t1, "write")
@@ -287,10 +309,24 @@ class ProgramLink:
         handler = _HOOKS.get(op)
         if handler is None:
             raise ProgramError(f"unknown J op {str(op)[:40]!r}")
+        if op in _REPORTED and not self._keep(len(pkt), t):
+            return
         try:
             handler(self, round(t / 1e9, 9), msg)
         except (KeyError, TypeError, ValueError) as exc:
             raise ProgramError(f"a {op} message without what it needs ({exc})") from None
+
+    def _keep(self, size: int, t: int) -> bool:
+        """Whether a reported line or event is kept: the first MAX_EVENT_BYTES of them are, the
+        rest counted (a program printing without end must not fill the controller's memory)."""
+        if self.event_bytes + size <= MAX_EVENT_BYTES:
+            self.event_bytes += size
+            return True
+        self.events_dropped += 1
+        if self.events_dropped == 1:
+            self.host.events({"kind": "protocol", "wire": WIRE, "what": "program-events-dropped",
+                              "kept_bytes": self.event_bytes, "t": round(t / 1e9, 9)})
+        return False
 
     def _fail(self, reason: str) -> None:
         self.failed = reason
@@ -321,7 +357,7 @@ class ProgramLink:
         return {"controller": self.mode, "executable": self.cfg.program_exe, "quanta": self.quanta,
                 "read_round_trips": self.round_trips, "packets_in": self.packets_in,
                 "program_cpu_s": self.program_cpu_s,
-                "failed": self.failed, "exited": self.exited}
+                "failed": self.failed, "exited": self.exited, "events_dropped": self.events_dropped}
 
 
 def _cleanup(proc, listener, socket_path, socks) -> None:

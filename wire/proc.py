@@ -16,14 +16,28 @@ import sys
 from pathlib import Path
 
 from wire.channel import Channel, ChannelClosed
+from wire.console import survive_closed_output
 from wire.config import RunConfig
 from wire.progress import NoProgress, Progress
 
 EXIT_PEER_LOST = 3
-# Signals whose default action would end a process without its files: each ends it cleanly instead
+# Signals whose default action would end a process without its files: each ends it cleanly instead.
+# Every one a handler can take, but the faults of the code itself (SIGSEGV, SIGBUS, SIGFPE, SIGILL,
+# SIGABRT, SIGSYS, SIGTRAP: a handler that returns would run the fault again) and SIGXFSZ (the
+# files could not be written anyway); those and SIGKILL end the process as a crash does, and the
+# launcher keeps every count of the others.
 ENDING_SIGNALS = (signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT, signal.SIGUSR1, signal.SIGUSR2,
-                  signal.SIGALRM)
+                  signal.SIGALRM, signal.SIGIO, signal.SIGPWR, signal.SIGVTALRM, signal.SIGPROF,
+                  signal.SIGXCPU, signal.SIGSTKFLT, *range(signal.SIGRTMIN, signal.SIGRTMAX + 1))
 BOARDS = ("sonar-board", "locomotion-board", "light-board", "controller")
+
+
+def signal_name(signum: int) -> str:
+    """SIGTERM, ..., SIGRTMIN+3 (the real-time signals have no names of their own)."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return f"SIGRTMIN+{signum - signal.SIGRTMIN}"
 
 
 def die_with_parent() -> None:
@@ -43,6 +57,7 @@ def main(argv=None) -> int:
     ap.add_argument("--line", help="sonar line pty path (controller)")
     args = ap.parse_args(argv)
     die_with_parent()
+    survive_closed_output()                                 # a closed terminal or pipe costs no file
     signal.signal(signal.SIGINT, signal.SIG_IGN)            # the launcher handles Ctrl-C
     for sig in ENDING_SIGNALS:                              # end the loop, write files, exit 128+n
         signal.signal(sig, lambda signum, _: sys.exit(128 + signum))
@@ -118,12 +133,17 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
         host.progress = progress
         return host, lambda: run_light(host, world, bus, progress), None
     from wire.busmaster import RemoteBoard
-    from wire.hosts.controller import ControllerHost, open_line_client, read_exactly, run_controller
-    line_fd = open_line_client(line)
+    from wire.hosts.controller import ControllerHost, LineClient, run_controller
+    line_client = LineClient(line)
     targets = {"locomotion-board": RemoteBoard(ch("bus-locomotion", "locomotion")),
                "light-board": RemoteBoard(ch("bus-light", "light"), posted=False)}
     host = ControllerHost(cfg, room(), out if cfg.trace else None, targets,
-                          line_in=lambda n: read_exactly(line_fd, n), hold=True)
+                          line_in=line_client.read, hold=True)
+
+    def settings_restored(n: int) -> None:        # another tool changed the line's settings
+        if n <= 100:                              # the first 100 times an event, then only counted
+            host.events.protocol("sonar-serial", "line-settings-changed", restored=n)
+    line_client.on_restored = settings_restored
     host.progress = progress
     monitor = None
     if cfg.trace:

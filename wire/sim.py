@@ -25,16 +25,16 @@ from pathlib import Path
 
 from wire import affinity, progress
 from wire.channel import Channel
-from wire.console import ConsoleProgress
+from wire.console import ConsoleProgress, survive_closed_output
 from wire.watchdog import Watchdog, limit_for
 from wire.config import MISSIONS, ConfigError, from_variables
-from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST
+from wire.proc import ENDING_SIGNALS, EXIT_PEER_LOST, signal_name
 from wire.rundir import RunDirError, overwrite_switch
 from wire.rundir import prepare as prepare_run_dir
 from wire.vcd import PIN_HOSTS, write_vcd
 from wire.vcd import load as load_pins
 from wire.summary import (build_summary, decide_outcome, given, merge_events, plot_run,
-                          protocol_count, write_events, write_summary)
+                          protocol_count, read_parts, write_events, write_summary)
 
 NAMES = ["world", "sonar-board", "locomotion-board", "light-board", "controller"]
 # numpy's OpenBLAS would start a thread per core in every process for nothing (no BLAS is used)
@@ -307,11 +307,9 @@ class Launcher:
         return next(n for n, p in self.procs.items() if p is proc)
 
     def collect(self) -> tuple[dict, dict]:
-        stats, events = {}, {}
-        for name in NAMES:
-            sf, ef = self.parts / f"{name}.stats.json", self.parts / f"{name}.events.jsonl"
-            stats[name] = json.loads(sf.read_text()) if sf.exists() else {}
-            events[name] = [json.loads(l) for l in ef.read_text().splitlines()] if ef.exists() else []
+        """Each process's stats and events; a part cut short by a kill while it was written keeps
+        what it holds (wire.summary.read_parts), never a traceback instead of the summary."""
+        stats, events, _ = read_parts(self.parts)
         return stats, events
 
 
@@ -334,7 +332,7 @@ def command_started_at() -> float:
 def input_problem(cfg, room) -> str | None:
     """What makes these variables unusable in this room, found before anything starts."""
     from controller.mapfile import read_location_map
-    from world.room import pose_problem
+    from world.room import pose_problem, target_problem
     if cfg.start:
         problem = pose_problem(room, cfg.start[0], cfg.start[1])
         if problem:
@@ -342,6 +340,12 @@ def input_problem(cfg, room) -> str | None:
     if cfg.mission == "fuzzy" and cfg.target is None and room.target is None:
         return (f"TARGET: not given, and ROOM={cfg.room} has no [target] (MISSION=fuzzy needs one: "
                 f"TARGET=x,y in metres, or a room with a target, e.g. ROOM=obstacles)")
+    if cfg.mission == "fuzzy":          # a target no robot can reach: a run to its limit for nothing
+        target = cfg.target or room.target
+        problem = target_problem(room, target[0], target[1])
+        if problem:
+            given = f"TARGET={target[0]:g},{target[1]:g}" if cfg.target else f"ROOM={cfg.room}'s [target]"
+            return f"{given}: {problem}; the robot cannot reach it"
     if cfg.mission == "navigate":
         try:
             nodes = read_location_map(cfg.map_path)
@@ -354,9 +358,24 @@ def input_problem(cfg, room) -> str | None:
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else argv
+    survive_closed_output()          # `make sim | head -1` must not cost the run its record
     if argv and argv[0] in ("-h", "--help"):
         print(help_text())
         return 0
+    try:                             # Ctrl-C while the inputs are checked or a C program builds
+        ready = prepare(argv)
+    except KeyboardInterrupt:
+        print("sim: interrupted before the run started; nothing was started", file=sys.stderr)
+        return 1
+    if isinstance(ready, int):
+        return ready
+    cfg, room, out = ready
+    return run(cfg, room, out, argv)
+
+
+def prepare(argv: list[str]):
+    """The checked configuration, the room and the fresh run directory, or the exit status 2 of
+    bad input (its one line printed): everything before a process starts."""
     from world.room import RoomError, load_room
     try:
         cfg = from_variables(parse_argv(argv))
@@ -391,11 +410,17 @@ def main(argv=None) -> int:
         print(f"sim: OUT={out}: too long for the program's socket controller.sock (AF_UNIX paths "
               f"hold 107 bytes); give a shorter OUT", file=sys.stderr)
         return 2
+    return cfg, room, out
+
+
+def run(cfg, room, out: Path, argv: list[str]) -> int:
+    """The run itself: the processes started, supervised and ended, the run directory written."""
+    os.umask(0o077)                  # the run's files (and the processes') are the owner's alone
     launcher = Launcher(cfg, room, out)
     launcher.argv = list(argv)
 
     def on_signal(signum, _frame):
-        launcher.interrupted = signal.Signals(signum).name
+        launcher.interrupted = signal_name(signum)
     for sig in (signal.SIGINT, *ENDING_SIGNALS):
         signal.signal(sig, on_signal)
     wall0 = time.monotonic()

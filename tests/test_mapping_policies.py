@@ -1,4 +1,4 @@
-"""Issue 13's fix policies for mapping other rooms: far_band and drive_on_concave.
+"""Issue 13's fix policies for mapping other rooms: far_band, drive_on_concave, drive_on_front.
 
 far_band (controller/behaviours/follow_left_wall.py): the printed edge-following rules steer back
 towards the edge only while the side reads 12-16 in; "steer" also steers back at 17-20 in while the
@@ -9,6 +9,11 @@ exactly in its band.
 drive_on_concave (controller/behaviours/detect_convex_corner_or_door.py): a concave corner turned
 during the convex manoeuvre's blind 9.5 s drive-on ends the manoeuvre with no convex/door landmark
 under "abandon"; as printed the robot records a door and backs up along the wall it now follows.
+
+drive_on_front (same module): a convex corner facing a wall nearer than the manoeuvre's ~49 in
+(tests/narrow_arm_room.toml, an arm 45 in wide): "stop" ends the drive-on at 18 in from the wall
+ahead, so the convex corner is recorded and turned into the arm; without it the wall ahead is
+taken for a concave corner.
 """
 from __future__ import annotations
 
@@ -84,3 +89,41 @@ def test_abandon_ends_the_manoeuvre_at_the_corner_and_follows_on():
     assert len(r["policy"]) == 1
     t, x, y = r["end"][:3]
     assert x < 1.0 and y < 1.0                                   # followed the end wall to its far corner
+
+
+# ---------------------------------------------------------------- drive_on_front, in a small room
+ARM_ROOM = str(Path(__file__).with_name("narrow_arm_room.toml"))
+ARM_START = (1.8, 1.7428, 180.0)      # the wall y = 2.2 on the right; its convex corner at x = 1.15
+
+
+def arm_run(extra: dict, until_s: float) -> dict:
+    """The landmarks of an edge run in the narrow-arm room, each with where the robot was."""
+    from wire.inproc import run_inprocess
+    s = run_inprocess("edge", ARM_ROOM, seed=1, until_s=until_s, start=ARM_START, extra=extra)
+    ev, tr = s["events"], s["trajectory"]
+
+    def pose(t):
+        return min(tr, key=lambda row: abs(row[0] - t))[1:3]
+    return {"locks": [e["side"] for e in ev if e["kind"] == "edge-lock"],
+            "landmarks": [(e["type"], *pose(e["t"])) for e in ev if e["kind"] == "landmark"],
+            "stuck": [e for e in ev if e["kind"] == "stuck"],
+            "front": [e for e in ev if e["kind"] == "policy" and e["name"] == "drive_on_front"]}
+
+
+def test_abandon_alone_takes_the_wall_ahead_of_a_narrow_arm_for_a_concave_corner():
+    # the arm is 45 in wide: the 28.9 in drive-on meets its end wall, the convex corner is lost
+    r = arm_run({"drive_on_concave": "abandon"}, 25.0)
+    assert r["locks"] == ["right"]
+    kind, x, y = r["landmarks"][0]
+    assert kind == "concave" and x < 0.7 and y < 2.2      # at the end wall, below the arm
+
+
+def test_drive_on_front_stop_turns_the_convex_corner_into_the_arm_and_maps_its_end():
+    r = arm_run({"drive_on_concave": "abandon", "drive_on_front": "stop"}, 45.0)
+    assert r["locks"] == ["right"]
+    assert len(r["front"]) == 1 and r["front"][0]["front"] <= 18
+    assert r["front"][0]["driven_ms"] < 9500                    # the drive-on was cut short
+    (k0, x0, y0), (k1, x1, y1) = r["landmarks"][:2]
+    assert k0 == "convex" and x0 < 1.15 and y0 < 2.2            # past the corner, before the turn
+    assert k1 == "concave" and 0.3 < x1 < 1.0 and y1 > 2.8      # up the arm, at its far wall
+    assert r["stuck"] == []

@@ -36,6 +36,25 @@ behind (a `stuck` failure; on the generated rooms "door where the room has conca
 Why not the default: the listing and 4.4.3 describe the drive-on as a fixed distance with no
 exit; a wall ahead inside it is a case neither mentions (the thesis's rooms had none), so the
 fix stays a policy. A {"kind": "policy"} event marks each abandoned manoeuvre.
+
+Policy params["drive_on_front"] (issue 13; default "listing"): the convex manoeuvre needs free
+floor past the corner: detection (the side beam clears the corner ~5 in after the sonar passes
+it), the 28.9 in drive-on, the front sonar's 6 in ahead of the centre and Detect_Concave_Corner's
+14 in, about 49 in in all. Where the corner faces a wall nearer than that (an L-shaped room whose
+arm is 45 in wide, measured on the generated rooms), the wall ahead is met inside the blind
+drive-on: Detect_Concave_Corner takes it for a concave corner (with drive_on_concave="abandon"
+the convex corner is lost and a concave one recorded; as printed, a false door and the back-up
+loop into the wall behind).
+  "listing" as printed.
+  "stop": the drive-on (looked at every 10 ms) ends when the front sonar distance[8] reads 18 in
+      or less (Detect_Concave_Corner's own "clear ahead" is more than 18 in, so it has not begun a
+      turn), the door/convex test is made there as printed, and the convex branch's 5 s reverse is
+      shortened by the drive-on time not driven, so that the pivot is where the full drive-on and
+      reverse would have put it (no reverse when the drive-on ended before 4.5 s).
+      A {"kind": "policy"} event (front reading, ms driven) marks each shortened drive-on.
+Why not the default: 4.4.3 says "travel straight ahead for a certain predefined distance" and
+gives it no exit; a wall ahead within the manoeuvre is not in the text (the thesis's Fig. 81
+room leaves 56 in past its convex corner).
 """
 from __future__ import annotations
 
@@ -69,18 +88,36 @@ def _pivot(bb) -> None:
         OSTimeDlyHMSM(0, 0, PIVOT_90_MS // 1000, PIVOT_90_MS % 1000)
 
 
-def _drive_on(bb) -> bool:
-    """The 9.5 s drive-on; False when the drive_on_concave policy abandons it (module docstring):
-    under "abandon" it is 950 passes of 10 ms, each looking for a concave corner begun."""
-    if bb.params.get("drive_on_concave", "listing") != "abandon":
+DRIVE_ON_PASSES = 950                           # the printed 9.5 s, in 10 ms passes
+REVERSE_PASSES = 500                            # the convex branch's printed 5 s reverse
+FRONT_CLEAR_IN = 18                             # Detect_Concave_Corner's "clear ahead" (d[8] > 18)
+
+
+def _drive_on(bb) -> int | None:
+    """The 9.5 s drive-on: the 10 ms passes driven, or None when the drive_on_concave policy
+    abandons it (module docstring). Under "abandon" it is 950 passes of 10 ms, each looking for
+    a concave corner begun; under drive_on_front="stop" each also looks at the front sonar."""
+    abandon = bb.params.get("drive_on_concave", "listing") == "abandon"
+    front = bb.params.get("drive_on_front", "listing") == "stop"
+    if not abandon and not front:
         OSTimeDlyHMSM(0, 0, 9, 500)
-        return True
+        return DRIVE_ON_PASSES
     turns = bb.concave_turns
-    for _ in range(950):
+    for k in range(DRIVE_ON_PASSES):
+        if front and bb.distance[8] <= FRONT_CLEAR_IN:
+            bb.emit("policy", name="drive_on_front", value="stop", front=bb.distance[8],
+                    driven_ms=10 * k)
+            return k
         OSTimeDlyHMSM(0, 0, 0, 10)
-        if bb.concave_turns != turns:
-            return False
-    return True
+        if abandon and bb.concave_turns != turns:
+            return None
+    return DRIVE_ON_PASSES
+
+
+def _reverse_ms(driven: int) -> int:
+    """The convex branch's reverse: the printed 5 s after a full drive-on; after one the front
+    policy cut short, what puts the pivot where the full drive-on and 5 s would (never < 0)."""
+    return 10 * max(0, REVERSE_PASSES - (DRIVE_ON_PASSES - driven))
 
 
 def _turn_speeds(left_edge: bool) -> tuple[int, int]:
@@ -128,7 +165,8 @@ def _handle(bb, side: int, left_edge: bool) -> bool:
 
     _drive(bb, 3, forward, 3, forward)
     bb.convex_corner_or_door_behaviour_active = 1
-    if not _drive_on(bb):
+    driven = _drive_on(bb)
+    if driven is None:
         bb.emit("policy", name="drive_on_concave", value="abandon", side=bb.distance[side])
         bb.convex_corner_or_door_behaviour_active = 0
         return False
@@ -137,7 +175,8 @@ def _handle(bb, side: int, left_edge: bool) -> bool:
 
     if bb.distance[side] > 20:
         _drive(bb, 3, reverse, 3, reverse)
-        OSTimeDlyHMSM(0, 0, 5, 0)
+        back = _reverse_ms(driven)
+        OSTimeDlyHMSM(0, 0, back // 1000, back % 1000)
         _drive(bb, 0, reverse, 0, reverse)
         OSTimeDlyHMSM(0, 0, 0, 500)
         bb.convex_corner = 1

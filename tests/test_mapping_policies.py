@@ -14,6 +14,10 @@ drive_on_front (same module): a convex corner facing a wall nearer than the mano
 (tests/narrow_arm_room.toml, an arm 45 in wide): "stop" ends the drive-on at 18 in from the wall
 ahead, so the convex corner is recorded and turned into the arm; without it the wall ahead is
 taken for a concave corner.
+
+concave_front (controller/behaviours/detect_concave_corner.py): following a right edge the listing
+watches the forward sensor away from the wall (distance[8]); "mirrored" watches distance[0]
+(tests/box_end_room.toml: a box's side face met end on, which distance[8] looks past).
 """
 from __future__ import annotations
 
@@ -127,3 +131,37 @@ def test_drive_on_front_stop_turns_the_convex_corner_into_the_arm_and_maps_its_e
     assert k0 == "convex" and x0 < 1.15 and y0 < 2.2            # past the corner, before the turn
     assert k1 == "concave" and 0.3 < x1 < 1.0 and y1 > 2.8      # up the arm, at its far wall
     assert r["stuck"] == []
+
+
+# ---------------------------------------------------------------- concave_front, in a small room
+BOX_ROOM = str(Path(__file__).with_name("box_end_room.toml"))
+BOX_START = (3.0, 2.5428, 180.0)      # the top wall on the right; a box's side face ahead at x = 2.0
+
+
+def box_run(extra: dict, until_s: float) -> dict:
+    from wire.inproc import run_inprocess
+    s = run_inprocess("edge", BOX_ROOM, seed=1, until_s=until_s, start=BOX_START, extra=extra)
+    ev = s["events"]
+    return {"locks": [e["side"] for e in ev if e["kind"] == "edge-lock"],
+            "landmarks": [e["type"] for e in ev if e["kind"] == "landmark"],
+            "stuck": [e for e in ev if e["kind"] == "stuck"],
+            "collisions": [e for e in ev if e["kind"] == "collision"],
+            "end": s["trajectory"][-1]}
+
+
+def test_as_printed_a_right_wall_follower_drives_into_a_box_face_met_end_on():
+    r = box_run({}, 25.0)
+    assert r["locks"] == ["right"]
+    assert r["landmarks"] == []                                   # distance[8] looked past the box
+    assert r["stuck"] and r["stuck"][0]["what"] == "pushing"
+    assert r["stuck"][0]["behaviour"] == "follow_right_wall"
+    assert r["stuck"][0]["touching"] == "obstacle[0]"
+
+
+def test_concave_front_mirrored_turns_at_the_box_and_rounds_its_corner():
+    r = box_run({"concave_front": "mirrored"}, 40.0)
+    assert r["locks"] == ["right"]
+    assert r["landmarks"] == ["concave", "convex"]                # the box's side, then its front corner
+    assert r["stuck"] == [] and r["collisions"] == []
+    t, x, y, heading = r["end"][:4]
+    assert 1.0 < x < 2.3 and y < 2.5 and abs(abs(heading) - 180) < 30   # along the box's front, -x

@@ -211,9 +211,8 @@ def _is_file(path: str) -> bool:
 
 
 # Controller policy options (RunConfig.extra -> the program's params), each documented where it acts
-POLICIES = ("acceleration", "cla_hold", "convex_turn", "detour", "drive_on_concave", "drive_on_front",
-            "far_band",
-            "final_approach_m", "front_sensor",
+POLICIES = ("acceleration", "cla_hold", "concave_front", "convex_turn", "detour", "drive_on_concave",
+            "drive_on_front", "far_band", "final_approach_m", "front_sensor",
             "fuzzy_rules", "keep_off_in", "max_plots", "navigate_flip", "near_shapes",
             "path_half_width_m", "plot_every", "sonar_stale_s", "target_radius_m")
 _PARAM_VALUE = re.compile(r"[A-Za-z0-9._+-]{1,60}")

@@ -4,6 +4,19 @@ Front sonar distance[8] < 14 in while following an edge = concave corner: turn o
 speed 2 until the side/diagonal difference reaches 1 and both front sonars read more than 18 in,
 stop for 1 s, flag concave_corner_complete (Mapping then stores distance_behind) and restart the
 counters. Transcribed. The corner is reported to the host as a {"kind": "landmark"} event.
+
+Policy params["concave_front"] (issue 13; default "listing"): the listing watches distance[8]
+(the forward sensor left of the centre line, 360 deg) for either edge. Following a right edge
+that is the forward sensor away from the wall: a corner standing in from the wall side (a box's
+face met end on) is seen at 6-10 in by distance[0] while distance[8] looks past it, and the robot
+drives into it (a `stuck` event in follow_right_wall, measured on the generated rooms).
+  "listing" as printed: distance[8] < 14 for both edges.
+  "mirrored": distance[0] < 14 (the 0 deg sensor, right of the centre line) for a right edge,
+      the mirror of the left edge's distance[8], as Follow_Right_Wall mirrors 6 -> 2, 7 -> 1.
+      The turn's end (both forward sensors over 18 in) is unchanged.
+Why not the default: 4.4.2 says "monitoring one of the forward looking sonar sensors" and, for a
+right hand edge, "The only difference is the sonar sensors employed", which does not say
+whether the forward one changes; the printed code does not change it.
 """
 from __future__ import annotations
 
@@ -39,6 +52,11 @@ def _turn(bb, left_dir: int, right_dir: int, diagonal: int, side: int) -> None:
     Reset_Motor_Counters()
 
 
+def _right_front(bb) -> int:
+    """The forward sensor watched for a right edge (module docstring, concave_front)."""
+    return 0 if bb.params.get("concave_front", "listing") == "mirrored" else 8
+
+
 def Detect_Concave_Corner(data) -> None:
     bb = data
     OSTimeDlyHMSM(0, 0, 2, 0)
@@ -46,7 +64,7 @@ def Detect_Concave_Corner(data) -> None:
         d = bb.distance
         if d[8] < 14 and bb.left_wall_following_behaviour_active:
             _turn(bb, forward, reverse, diagonal=7, side=6)
-        elif d[8] < 14 and bb.right_wall_following_behaviour_active:
+        elif d[_right_front(bb)] < 14 and bb.right_wall_following_behaviour_active:
             _turn(bb, reverse, forward, diagonal=1, side=2)
         else:
             bb.concave_corner_behaviour_active = 0

@@ -115,3 +115,9 @@ def test_the_measure_compares_maps_as_the_listing_would():
     assert not r["ok"] and r["side"] == "right"
     assert r["cause"] == ("stuck (pushing) in convex_corner_or_door; "
                           "landmark 1: convex where the room has concave")
+    # a sonar board whose echo wait hung before the push is named in the cause
+    stall = {"kind": "protocol", "what": "echo-wait-stalled", "t": 70.0, "transducers": [7]}
+    run["events"][-1].update(since=75.0, behaviour="follow_right_wall")
+    r = classify(spec, {**run, "events": run["events"][:-1] + [stall, run["events"][-1]]})
+    assert r["cause"].startswith("stuck (pushing) in follow_right_wall after the sonar board "
+                                 "stalled (no echo, transducer [7]); landmark 1")

@@ -70,14 +70,25 @@ def classify(spec: roomgen.Spec, s: dict) -> dict:
     if stuck:
         e = stuck[0]
         return {**out, "ok": False, "cause": f"stuck ({e['what']}) in {e['behaviour']}"
-                                             f"{_after(nodes, truth)}"}
+                                             f"{_stalled(events, e.get('since'))}{_after(nodes, truth)}"}
     if s["outcome"] != "success":
         return {**out, "ok": False, "cause": f"map not closed in {s['virtual_seconds']:g} s"
-                                             f"{_after(nodes, truth)}"}
+                                             f"{_stalled(events, None)}{_after(nodes, truth)}"}
     ok, what = matches(truth, s["map"])
     if ok:
         return {**out, "ok": True, "cause": ""}
     return {**out, "ok": False, "cause": f"closed on a wrong cycle ({what}){_after(nodes, truth)}"}
+
+
+def _stalled(events: list[dict], before: float | None) -> str:
+    """The cause's " after the sonar board stalled" when its firmware's echo wait hung (no echo
+    on a transducer, so no more packets: the controller drives on its last readings) before
+    `before`."""
+    for e in events:
+        if e.get("kind") == "protocol" and e.get("what") == "echo-wait-stalled" and (
+                before is None or e.get("t", 0) <= before):
+            return f" after the sonar board stalled (no echo, transducer {e.get('transducers')})"
+    return ""
 
 
 def _after(nodes: list[dict], truth) -> str:

@@ -146,6 +146,7 @@ def box_run(extra: dict, until_s: float) -> dict:
             "landmarks": [e["type"] for e in ev if e["kind"] == "landmark"],
             "stuck": [e for e in ev if e["kind"] == "stuck"],
             "collisions": [e for e in ev if e["kind"] == "collision"],
+            "policy": [e for e in ev if e["kind"] == "policy" and e["name"] == "concave_front"],
             "end": s["trajectory"][-1]}
 
 
@@ -156,6 +157,7 @@ def test_as_printed_a_right_wall_follower_drives_into_a_box_face_met_end_on():
     assert r["stuck"] and r["stuck"][0]["what"] == "pushing"
     assert r["stuck"][0]["behaviour"] == "follow_right_wall"
     assert r["stuck"][0]["touching"] == "obstacle[0]"
+    assert r["policy"] == []
 
 
 def test_concave_front_mirrored_turns_at_the_box_and_rounds_its_corner():
@@ -163,5 +165,6 @@ def test_concave_front_mirrored_turns_at_the_box_and_rounds_its_corner():
     assert r["locks"] == ["right"]
     assert r["landmarks"] == ["concave", "convex"]                # the box's side, then its front corner
     assert r["stuck"] == [] and r["collisions"] == []
+    assert r["policy"] and r["policy"][0]["d0"] < 14 <= r["policy"][0]["d8"]   # the box, unseen by [8]
     t, x, y, heading = r["end"][:4]
     assert 1.0 < x < 2.3 and y < 2.5 and abs(abs(heading) - 180) < 30   # along the box's front, -x

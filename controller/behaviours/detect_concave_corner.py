@@ -13,7 +13,8 @@ drives into it (a `stuck` event in follow_right_wall, measured on the generated 
   "listing" as printed: distance[8] < 14 for both edges.
   "mirrored": distance[0] < 14 (the 0 deg sensor, right of the centre line) for a right edge,
       the mirror of the left edge's distance[8], as Follow_Right_Wall mirrors 6 -> 2, 7 -> 1.
-      The turn's end (both forward sensors over 18 in) is unchanged.
+      The turn's end (both forward sensors over 18 in) is unchanged. A {"kind": "policy"}
+      event (both readings) marks each turn the printed test would not have begun then.
 Why not the default: 4.4.2 says "monitoring one of the forward looking sonar sensors" and, for a
 right hand edge, "The only difference is the sonar sensors employed", which does not say
 whether the forward one changes; the printed code does not change it.
@@ -65,6 +66,8 @@ def Detect_Concave_Corner(data) -> None:
         if d[8] < 14 and bb.left_wall_following_behaviour_active:
             _turn(bb, forward, reverse, diagonal=7, side=6)
         elif d[_right_front(bb)] < 14 and bb.right_wall_following_behaviour_active:
+            if d[8] >= 14:                 # "mirrored" turns where the printed test would not
+                bb.emit("policy", name="concave_front", value="mirrored", d0=d[0], d8=d[8])
             _turn(bb, reverse, forward, diagonal=1, side=2)
         else:
             bb.concave_corner_behaviour_active = 0

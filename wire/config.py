@@ -214,8 +214,10 @@ def _is_file(path: str) -> bool:
 # acts, with the values it takes: words (the first the default), or a number's (kind, lo, hi).
 # Outside these a policy would crash the controller after the start (an unknown rule set) or make
 # a robot that never moves (acceleration 0), so they are refused before anything starts.
-_WORDS = {"convex_turn": ("text", "listing"),                 # detect_convex_corner_or_door.py
+_WORDS = {"concave_front": ("listing", "mirrored"),         # detect_concave_corner.py
+          "convex_turn": ("text", "listing"),                 # detect_convex_corner_or_door.py
           "drive_on_concave": ("listing", "abandon"),         # detect_convex_corner_or_door.py
+          "drive_on_front": ("listing", "stop"),              # detect_convex_corner_or_door.py
           "far_band": ("listing", "steer"),                   # follow_left_wall.py
           "navigate_flip": ("once", "listing")}               # navigate.py
 _NUMBERS = {"acceleration": (int, 1, 255),         # arbitrator.py: the HCTL profile's byte; 0 never moves

@@ -314,11 +314,11 @@ class SonarTicks:
     PINGs, which must see the world as it is at the end of the ping's quantum. So the world ticks
     the board for its next due quantum as soon as that is at most LOOKAHEAD quanta after the
     world's current one: while the world steps a quantum, the board may already run a later one
-    (its frames reach the controller earlier, so the controller stays off the critical path). A PING of a
-    quantum the world has not stepped is held until it has. The world leaves a quantum only
-    after the board's DONE for it, so every PING is answered in its own quantum, as in process.
-    If the world ends the run first, its STOP names the last quantum and the board drops what it
-    ran beyond it (wire/hosts/sonar.py)."""
+    (its frames reach the controller earlier, so the controller stays off the critical path).
+    A PING of a quantum the world has not stepped is held until it has. The world leaves a
+    quantum only after the board's DONE for it, so every PING is answered in its own quantum, as
+    in process. If the world ends the run first, its STOP names the last quantum and the board
+    drops what it ran beyond it (wire/hosts/sonar.py)."""
 
     def __init__(self, host: WorldHost, ch: Channel, q: int, limit: int):
         self.host, self.ch, self.q, self.limit = host, ch, q, limit

@@ -75,6 +75,22 @@ def load(prefix: str, source: Path, cdef: str, cflags: list[str], build_dir: Pat
         return None, f"{type(exc).__name__}: {text.splitlines()[-1] if text else ''}"
 
 
+
+def load_checked(loaded: list, prefix: str, source: Path, cdef: str, cflags: list[str],
+                 build_dir: Path, check, fallback: str):
+    """`load`, then `check(module)` (None, or why it fails), once per process (`loaded` keeps the
+    answer): the module, or None with one line on stderr naming the fallback and why."""
+    if loaded:
+        return loaded[0]
+    mod, why = load(prefix, source, cdef, cflags, build_dir)
+    if mod is not None:
+        why = check(mod)
+    if why:
+        print(f"world: {fallback} (the C kernel is unavailable: {why})", file=sys.stderr)
+        mod = None
+    loaded.append(mod)
+    return mod
+
 if __name__ == "__main__":           # `python -m world.ckernel`: build them now (make .venv/.installed)
     from world import robot_c, sonar_c
     for kernel in (sonar_c.load(), robot_c.load()):

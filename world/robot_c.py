@@ -10,7 +10,6 @@ reference path every millisecond.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 from world import ckernel
@@ -32,16 +31,8 @@ _loaded: list = []
 
 def load():
     """The kernel module, or None (one line on stderr says why)."""
-    if _loaded:
-        return _loaded[0]
-    mod, why = ckernel.load(PREFIX, SOURCE, CDEF, ckernel.CFLAGS, ckernel.BUILD_DIR)
-    if mod is not None:
-        why = _check(mod)
-    if why:
-        print(f"world: the drive train in Python (the C kernel is unavailable: {why})", file=sys.stderr)
-        mod = None
-    _loaded.append(mod)
-    return mod
+    return ckernel.load_checked(_loaded, PREFIX, SOURCE, CDEF, ckernel.CFLAGS, ckernel.BUILD_DIR,
+                                _check, "the drive train in Python")
 
 
 def _check(mod) -> str | None:

@@ -11,7 +11,6 @@ tests/test_acoustics_compiled.py drives both on the same pings.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -78,16 +77,8 @@ def _module_name() -> str:
 
 def load():
     """The compiled kernel module (ffi, lib), or None (one line on stderr says why)."""
-    if _loaded:
-        return _loaded[0]
-    mod, why = ckernel.load(PREFIX, SOURCE, CDEF, CFLAGS, BUILD_DIR)
-    if mod is not None:
-        why = _bind_and_check(mod)
-    if why:
-        print(f"world: sonar acoustics on numpy (the C kernel is unavailable: {why})", file=sys.stderr)
-        mod = None
-    _loaded.append(mod)
-    return mod
+    return ckernel.load_checked(_loaded, PREFIX, SOURCE, CDEF, CFLAGS, BUILD_DIR, _bind_and_check,
+                                "sonar acoustics on numpy")
 
 
 def _bind_and_check(mod) -> str | None:

@@ -262,3 +262,12 @@ def test_restart_mid_packet_drops_the_frames_in_flight():
     snap = rig2.board.snapshot()
     assert snap["sfr"]["SCON"] & 0x10 and snap["sfr"]["TH1"] == 0xF4 and snap["state"] in (
         "group-entry", "blanking", "echo-wait", "hold")
+
+
+def test_distance_in_is_single_precision_arithmetic_for_every_echo_count():
+    """The float32 arithmetic of the listing's distance, checked against numpy's float32 for
+    every 16-bit timer count and beyond (the board computes it without numpy)."""
+    import numpy as np
+    mul, div = np.float32(13.02), np.float32(1800)
+    for ticks in [*range(0, 1 << 16), *range(1 << 16, 1 << 24, 997), (1 << 24) - 1]:
+        assert distance_in(ticks) == int(np.float32(ticks) * mul / div), ticks

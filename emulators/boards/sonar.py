@@ -62,9 +62,8 @@ other 8051 peripherals, polling-loop latency, P3.1/TXD as a pin (bytes go out th
 """
 from __future__ import annotations
 
+import struct
 from dataclasses import dataclass
-
-import numpy as np
 
 from emulators.chips.mcs51.sfr import Pcon, Scon, Sfr, Tcon   # the AT89C55's SFR map (spec §3.2)
 from emulators.chips.polaroid6500 import Polaroid6500
@@ -88,8 +87,16 @@ BAUD_2400 = 0xF4
 POWER_UP_WAIT_TICKS = 4608              # 5 ms
 BINH_TICKS = 830                        # 0.9 ms
 HOLD_TICKS = 46080                      # 50 ms, waited twice per group
-DISTANCE_MUL = np.float32(13.02)
-DISTANCE_DIV = np.float32(1800)
+_SINGLE = struct.Struct("<f")
+
+
+def single(x: float) -> float:
+    """x rounded to the nearest IEEE single, the 32-bit float SDCC's code computes in."""
+    return _SINGLE.unpack(_SINGLE.pack(x))[0]
+
+
+DISTANCE_MUL = single(13.02)
+DISTANCE_DIV = single(1800.0)
 PACKET_LEN = 29
 GROUPS = (1, 2, 3)
 MODULES = (1, 2, 3)
@@ -135,8 +142,11 @@ def sonar_section(platform: dict | None) -> tuple[dict, int]:
 
 
 def distance_in(ticks: int) -> int:
-    """`(sensor_echo_time * 13.02) / 1800` in SDCC's 32-bit float, assigned to an unsigned int."""
-    return int(np.float32(ticks) * DISTANCE_MUL / DISTANCE_DIV)
+    """`(sensor_echo_time * 13.02) / 1800` in SDCC's 32-bit float, assigned to an unsigned int.
+    Each single operation is done in double and rounded once to single, which gives the single
+    result: a product of two singles is exact in double, and for a quotient the double rounding
+    is innocuous (53 >= 2 x 24 + 2 bits). No numpy in the board's process."""
+    return int(single(single(single(float(ticks)) * DISTANCE_MUL) / DISTANCE_DIV))
 
 
 def format_packet(distances) -> bytes:

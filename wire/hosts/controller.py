@@ -12,8 +12,8 @@ ends the run (a `stuck` robot, world/stuck.py). So it holds each quantum's recor
 its bus cycles and serial.log input wait, and its events, sonar.csv rows, counts, map and mission
 result are marked at each quantum's start, until the world is known to run that quantum (the
 sonar board's FRAMES for the quantum LOOKAHEAD after it: the world ticks the sonar board at most
-that far ahead of one it keeps; or a locomotion-board answer inside it: the world ticks that board only for
-a quantum it keeps). The world's STOP names its last quantum; what the controller made after
+that far ahead of one it keeps; or a locomotion-board answer inside it: the world ticks that
+board only for a quantum it keeps). The world's STOP names its last quantum; what the controller made after
 it is dropped (`truncate`), so the five-process traces equal the in-process run's, which never
 runs past it (wire/inproc.py commits each quantum at once).
 """

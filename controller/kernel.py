@@ -20,8 +20,8 @@ delays, a task returning (treated as OSTaskDel of itself, reported).
 Bursts: `outportb_burst(before, spin_ns, after)` is a run of `outportb`s, CPU time, a run of
 `outportb`s, with the virtual times the calls one by one would have; when no tick and no
 `run_until` limit falls inside the run, it goes to the bus in one loop (Write_To_Register's 7
-cycles), or in one call to the io's `outportb_burst([(port, value, t_ns), ...])` if the io has
-one; otherwise it is taken call by call, so a tick inside it preempts at the same cycle. A task
+cycles), or in one call to the io's `outportb_run(before, after, t_ns, t_after_ns, cycle_ns)`
+(a burst by its shape) or `outportb_burst([(port, value, t_ns), ...])` if the io has one; otherwise it is taken call by call, so a tick inside it preempts at the same cycle. A task
 that yields hands the CPU straight to the task run_until's loop would pick next.
 
 Not modelled: semaphores/mailboxes/queues (the program uses none), OSTaskSuspend, OSSched locks,
@@ -75,6 +75,7 @@ class Kernel:
             raise KernelError("tick_hz must be > 0 and io_cycle_ns >= 0")
         self.io = io
         self._io_burst = getattr(io, "outportb_burst", None)   # optional: cycles in one call
+        self._io_run = getattr(io, "outportb_run", None)       # optional: a burst by its shape
         self.tick_hz = tick_hz
         self.io_cycle_ns = io_cycle_ns
         self.events = events          # callable(dict) or None
@@ -175,24 +176,9 @@ class Kernel:
             self._call_by_call(before, spin_ns, after)  # a tick or the limit inside
             return
         # Nothing can preempt before `end`: the same cycles at the same times, in one go.
-        if self._io_burst is not None:
-            timed = [(port, value & 0xFF, t + i * cycle_ns)
-                     for i, (port, value) in enumerate(before)]
-            t += len(before) * cycle_ns + spin_ns
-            timed += [(port, value & 0xFF, t + i * cycle_ns)
-                      for i, (port, value) in enumerate(after)]
-            self._io_burst(timed)
-        else:
-            out = self.io.outportb
-            for port, value in before:
-                self.now_ns = t
-                out(port, value & 0xFF, t)
-                t += cycle_ns
-            t += spin_ns
-            for port, value in after:
-                self.now_ns = t
-                out(port, value & 0xFF, t)
-                t += cycle_ns
+        t_after = t + len(before) * cycle_ns + spin_ns
+        if self._io_run is None or not self._io_run(before, after, t, t_after, cycle_ns):
+            self._burst_cycles(before, after, t, t_after)
         self.now_ns = end
         self.io_cycles += len(before) + len(after)
 
@@ -204,6 +190,19 @@ class Kernel:
             self._time_passed(cur)
 
     # ------------------------------------------------------------------ internals
+    def _burst_cycles(self, before, after, t: int, t_after: int) -> None:
+        """A burst's cycles at their times: to the io's outportb_burst in one list, or one by one."""
+        cycle_ns = self.io_cycle_ns
+        timed = [(port, value & 0xFF, t + i * cycle_ns) for i, (port, value) in enumerate(before)]
+        timed += [(port, value & 0xFF, t_after + i * cycle_ns) for i, (port, value) in enumerate(after)]
+        if self._io_burst is not None:
+            self._io_burst(timed)
+            return
+        out = self.io.outportb
+        for port, value, t in timed:
+            self.now_ns = t
+            out(port, value, t)
+
     def _call_by_call(self, before, spin_ns: int, after) -> None:
         for port, value in before:
             self.outportb(port, value)

@@ -135,28 +135,55 @@ def test_fast_asc_lines_match_python_cans_own(tmp_path):
 
 
 def test_a_write_burst_gives_the_bus_what_the_writes_one_by_one_give(tmp_path):
-    """Write_To_Register's seven cycles in one call: same records on the board's channel, same
-    counts and same bus.asc lines as seven `write`s."""
+    """Write_To_Register's seven cycles in one call, general (`write_burst`) or by their fixed
+    addresses (`posted_run`): same records on the board's channel, same counts and same bus.asc
+    lines as seven `write`s."""
     from wire.busmaster import RemoteBoard
     from wire.channel import Channel
     from wire.trace import BusTrace
     cycles = [(0x303, 0x80, 1000), (0x300, 0xFD, 2000), (0x302, 0x20, 3000), (0x300, 0xFF, 4000),
               (0x302, 0x55, 5000), (0x300, 0xF7, 6000), (0x300, 0xFF, 7000)]
     got = []
-    for burst in (False, True):
+    for way in ("one by one", "burst", "posted run"):
         a, b = Channel.pair("t")
-        trace = BusTrace(tmp_path / f"bus{burst}.asc")
+        trace = BusTrace(tmp_path / f"bus{way}.asc")
         bus = BusMaster({"locomotion-board": RemoteBoard(a)}, trace)
-        if burst:
+        if way == "burst":
             bus.write_burst(cycles)
+        elif way == "posted run":
+            addresses, values, times = zip(*cycles)
+            bus.posted_run(addresses).write(values, times)
         else:
             for address, value, t in cycles:
                 bus.write(address, value, t)
         bus.end_quantum(8000, {"behaviour": "x"})
         trace.close()
         got.append((b.recv(), bus.writes, dict(bus.writes_by_address),
-                    (tmp_path / f"bus{burst}.asc").read_text()))
+                    (tmp_path / f"bus{way}.asc").read_text()))
         a.close()
         b.close()
-    assert got[0] == got[1]
+    assert got[0] == got[1] == got[2]
     assert got[0][1] == 7 and got[0][0].endswith(b'{"behaviour":"x"}')
+
+
+def test_a_posted_run_is_only_offered_where_the_general_path_would_post_in_one_call():
+    """Faults on the bus, a board in the same process, a board that acknowledges each write, or
+    addresses of two boards: `posted_run` says None, and the cycles take the general path."""
+    from wire.busmaster import RemoteBoard
+    from wire.channel import Channel
+    from wire.faults import Fault, FaultSet
+    from wire.trace import BusTrace
+    a, _b = Channel.pair("t")
+    c, _d = Channel.pair("t")
+    loco = (0x303, 0x302, 0x300)
+    assert BusMaster({"locomotion-board": RemoteBoard(a)}, BusTrace(None)).posted_run(loco)
+    assert BusMaster({"locomotion-board": object()}, BusTrace(None)).posted_run(loco) is None
+    acked = BusMaster({"locomotion-board": RemoteBoard(a, posted=False)}, BusTrace(None))
+    assert acked.posted_run(loco) is None
+    two = BusMaster({"locomotion-board": RemoteBoard(a), "light-board": RemoteBoard(c)}, BusTrace(None))
+    light = min(addr for addr, target in two.decode.items() if target is not None
+                and target is not two.decode[0x300])
+    assert two.posted_run((light,)) and two.posted_run((0x300, light)) is None
+    faults = FaultSet([Fault("f", "isa-bus", "drop-cycle", rate=0.5)], 1, lambda ev: None)
+    faulty = BusMaster({"locomotion-board": RemoteBoard(a)}, BusTrace(None), faults=faults)
+    assert faulty.posted_run(loco) is None

@@ -7,6 +7,9 @@ anything with `cycle_write`, `cycle_read` and `end_quantum`: a board host in the
 """
 from __future__ import annotations
 
+from collections import Counter
+from itertools import chain, repeat
+
 from emulators import platform as platform_mod
 from wire import messages as m
 from wire.channel import Channel
@@ -74,6 +77,15 @@ class BusMaster:
         self.writes += len(cycles)
         self.trace.writes(cycles)
 
+    def posted_run(self, addresses: tuple[int, ...]) -> "PostedRun | None":
+        """A `PostedRun` for writes to these addresses, in this order, when `write_burst` would
+        hand them to one posted RemoteBoard in one call (no faults on the bus); else None."""
+        target = self.decode.get(addresses[0])
+        if (self.faults is not None or not isinstance(target, RemoteBoard) or not target.posted
+                or any(self.decode.get(a) is not target for a in addresses)):
+            return None
+        return PostedRun(self, target, addresses)
+
     def end_quantum(self, t1: int, status: dict | None = None) -> None:
         for target in self.targets:
             target.end_quantum(t1, status)
@@ -138,3 +150,30 @@ class RemoteBoard:
     def _send(self) -> None:
         self.ch.send(bytes(self.buf))
         self.buf.clear()
+
+
+class PostedRun:
+    """`BusMaster.write_burst` for a fixed sequence of addresses to one posted RemoteBoard:
+    the same bytes in its buffer, the same counts and trace entries, from the values and times
+    alone in one struct call. (Write_To_Register posts ~580 such bursts per virtual second; the
+    general path spends ~5 us on each finding again that they all go to the locomotion board.)"""
+
+    def __init__(self, bus: BusMaster, board: RemoteBoard, addresses: tuple[int, ...]):
+        self.bus, self.board, self.addresses = bus, board, addresses
+        self.kinds = (m.CYCLE_WRITE,) * len(addresses)
+        self.record = m.run_of("BBHq", len(addresses))
+        self.per_address = tuple(Counter(addresses).items())
+
+    def write(self, values: tuple[int, ...], times: tuple[int, ...]) -> None:
+        """The burst's cycles: values (0..255) and times, one per address."""
+        board, bus = self.board, self.bus
+        board.buf += self.record.pack(*chain.from_iterable(zip(self.kinds, values, self.addresses, times)))
+        if len(board.buf) >= board.FLUSH_AT:
+            board._send()
+        by_address = bus.writes_by_address
+        for address, n in self.per_address:
+            by_address[address] = by_address.get(address, 0) + n
+        bus.writes += len(values)
+        trace = bus.trace
+        if trace.writer is not None or trace.listeners:
+            trace.pending.extend(zip(times, self.addresses, values, repeat(False)))

@@ -76,7 +76,7 @@ def unpack_json(data: bytes):
 _RUNS: dict[tuple[str, int], struct.Struct] = {}
 
 
-def _run_of(record: str, n: int) -> struct.Struct:
+def run_of(record: str, n: int) -> struct.Struct:
     """The Struct of n records of one format (e.g. "qq"), made once per (format, n)."""
     fmt = _RUNS.get((record, n))
     if fmt is None:
@@ -86,7 +86,7 @@ def _run_of(record: str, n: int) -> struct.Struct:
 
 def pack_counts(counts) -> bytes:
     """COUNTS for each (left, right) pair, in one struct call."""
-    return _run_of("qq", len(counts)).pack(*[c for pair in counts for c in pair])
+    return run_of("qq", len(counts)).pack(*[c for pair in counts for c in pair])
 
 
 def ldr_query(t: int) -> bytes:
@@ -125,7 +125,7 @@ def split_sonar_done(payload: bytes) -> tuple[int | None, list[tuple[int, int, i
 
 def pack_writes(cycles) -> bytes:
     """W records for (address, value, t) cycles, in one struct call."""
-    return _run_of("BBHq", len(cycles)).pack(
+    return run_of("BBHq", len(cycles)).pack(
         *[x for address, value, t in cycles for x in (CYCLE_WRITE, value, address, t)])
 
 

@@ -54,6 +54,9 @@ class MonitorServer:
     def __init__(self, path: str, max_clients: int = MAX_CLIENTS):
         self.listener = Listener(path)
         self.listener.sock.setblocking(False)
+        # a poll asks "anyone connecting?" for a tenth of a failing accept's cost (once a quantum)
+        self._connecting = select.poll()
+        self._connecting.register(self.listener.sock, select.POLLIN)
         self.max_clients = max_clients
         self.clients: list[_Client] = []
         self.accepted = self.refused = self.disconnected = self.dropped = 0
@@ -79,7 +82,8 @@ class MonitorServer:
     def publish(self, cycles) -> None:
         if self.closed:
             return
-        self._accept()
+        if self._connecting.poll(0):
+            self._accept()
         if not self.clients:
             return
         data = b"".join(m.CYCLE.pack(m.CYCLE_READ if r else m.CYCLE_WRITE, v, a, t) for t, a, v, r in cycles)

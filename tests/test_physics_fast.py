@@ -86,6 +86,36 @@ def test_fast_physics_is_bit_identical_to_the_reference(room_name, start, seed, 
     assert 3000 < moving < 12 * 1000       # driven and at-rest (skipped) steps both seen
 
 
+@pytest.mark.parametrize("band", [1e-6, 1e6])
+@pytest.mark.parametrize("room_name,start,seed", [("obstacles-tight", (0.5, 0.5, 20.0), 1),
+                                                   ("thesis-fig81", None, 5)])
+def test_a_quantum_of_steps_in_c_is_the_reference_millisecond_by_millisecond(room_name, start, seed, band):
+    """`World.step_counts` (the quantum's steps in C, rk_steps) against the reference's
+    `step` + `encoder_counts` per ms: the same counts, state, events and collisions after every
+    quantum. band=1e6 sends every still step back to Python's hypot to be judged."""
+    from world import robot_c
+    need_drive_kernel()
+    room = load_room(room_name)
+    ref = World(room, seed=1, start=start, physics="reference")
+    fast = World(room, seed=1, start=start)
+    fast._steps = robot_c.bind_steps(fast, band=band)
+    assert fast._steps is not None
+    moving = 0
+    for left, right in drive_stream(seed, 12.0):
+        for w in (ref, fast):
+            w.set_motor_inputs(left, right)
+        counts = [ref.encoder_counts()]
+        for _ in range(5):
+            ref.step(MS)
+            counts.append(ref.encoder_counts())
+            moving += not ref.robot._resting
+        assert fast.step_counts(5, MS) == counts
+        assert state(fast) == state(ref), f"paths part at {ref.now_ns} ns"
+        assert fast.drain_events() == ref.drain_events()
+    assert fast.snapshot() == ref.snapshot()
+    assert ref.collisions >= 3 and 3000 < moving < 12 * 1000
+
+
 def test_a_body_added_after_construction_is_pushed_the_same_way():
     """A loose box in the robot's way: the first step after the add goes through Space.step (its
     mass check), the later ones through the C step; both paths see the same contacts."""

@@ -22,6 +22,9 @@ typedef struct {
     void *get_angle, *get_velocity, *get_angular_velocity, *set_force, *set_torque;
 } rk_body;
 void rk_drive(const rk_body *B, const double *K, double *S);
+int rk_steps(const rk_body *B, const double *K, double *Q, void *space, void *space_step,
+             int64_t *clock, int64_t dt_ns, int64_t step_ns, int n_marks, int *mark,
+             int64_t *counts, double *vel, int *n_moved);
 double rk_libm(int which, double x);
 """
 ACCESSORS = ("cpBodyGetAngle", "cpBodyGetVelocity", "cpBodyGetAngularVelocity", "cpBodySetForce",
@@ -44,8 +47,8 @@ def _check(mod) -> str | None:
     return None
 
 
-def bind(robot):
-    """A `drive_fast(dt, t_s)` for this robot running in C, or None."""
+def _body(robot):
+    """(module, an rk_body for the robot's cpBody with Chipmunk's accessors), or None."""
     mod = load()
     if mod is None or robot._bp is None:
         return None
@@ -56,11 +59,20 @@ def bind(robot):
         body = int(pffi.cast("uintptr_t", robot._bp))
     except (ImportError, AttributeError, TypeError):
         return None
-    ffi, lib = mod.ffi, mod.lib
-    b = ffi.new("rk_body *")
-    b.body = ffi.cast("void *", body)
+    b = mod.ffi.new("rk_body *")
+    b.body = mod.ffi.cast("void *", body)
     (b.get_angle, b.get_velocity, b.get_angular_velocity, b.set_force,
-     b.set_torque) = (ffi.cast("void *", a) for a in address)
+     b.set_torque) = (mod.ffi.cast("void *", a) for a in address)
+    return mod, b
+
+
+def bind(robot):
+    """A `drive_fast(dt, t_s)` for this robot running in C, or None."""
+    bound = _body(robot)
+    if bound is None:
+        return None
+    mod, b = bound
+    ffi, lib = mod.ffi, mod.lib
     s = ffi.new("double[16]")
     k_of = [None, None]                    # (robot._fast_k it was made from, its C copy)
     drive = lib.rk_drive
@@ -92,3 +104,75 @@ def bind(robot):
 
     drive_fast._keep = (b, s, k_of)        # the C structures live as long as the function
     return drive_fast
+
+
+def bind_steps(world, band: float = 1e-6):
+    """A `steps(n, step_ns)` for `World.step_counts` running in C (rk_steps), or None.
+
+    The robot's and the world's state stay where the Python path keeps them: each call passes
+    them in and takes them back. The speed of each moving step is Python's `math.hypot` of the
+    velocity the kernel hands back, so the distance travelled sums the same floats; a step that
+    leaves the robot still but for a speed within a hair of the rest threshold comes back to be
+    judged by that hypot (`band`: how near, relatively, to its square; v*v + w*w is within a
+    few ulps of the true square, so 1e-6 is ample, and tests widen it to send every still step
+    back)."""
+    robot, space = world.robot, world.space
+    bound = _body(robot)
+    if bound is None or world._cp_space is None:
+        return None
+    mod, b = bound
+    ffi, lib = mod.ffi, mod.lib
+    from pymunk._chipmunk_cffi import ffi as pffi
+    from pymunk._chipmunk_cffi import lib as cp
+    c_space = ffi.cast("void *", int(pffi.cast("uintptr_t", world._cp_space)))
+    c_step = ffi.cast("void *", int(pffi.cast("uintptr_t", pffi.addressof(cp, "cpSpaceStep"))))
+    q = ffi.new("double[15]")
+    clock = world._c_clock = ffi.new("int64_t[2]")      # read by World._physics_now
+    mark, n_moved = ffi.new("int *"), ffi.new("int *")
+    k_of = [None, None]
+    bufs = {}                              # n -> (counts, vel) buffers
+    hypot, dt, dt_ns = math.hypot, world.dt, world.dt_ns
+
+    def steps(n: int, step_ns: int) -> list[tuple[int, int]]:
+        if dt != robot._dt:
+            robot._constants(dt)
+        if k_of[0] is not robot._fast_k:
+            k_of[0], k_of[1] = robot._fast_k, ffi.new("double[29]", robot._fast_k)
+        if (n, step_ns) not in bufs:
+            bufs[n, step_ns] = (ffi.new("int64_t[]", 2 * n + 2),
+                                ffi.new("double[]", 2 * n * max(1, step_ns // dt_ns) + 2))
+        counts, vel = bufs[n, step_ns]
+        ml, mr = robot.motors
+        u, travelled, duty, sign = robot.u, robot.travelled, robot.duty, robot.sign
+        q[0:15] = (ml.current, mr.current, u[0], u[1], travelled[0], travelled[1],
+                   1.0 if robot._resting else 0.0, robot._om, duty[0], duty[1], sign[0], sign[1],
+                   robot.travel, dt, band)
+        clock[0], clock[1] = world._phys_ns, world._now
+        counts[0], counts[1] = world.encoder_counts()
+        mark[0] = n_moved[0] = 0
+        space._locked = True
+        world._in_c_steps = True
+        try:
+            while lib.rk_steps(b, k_of[1], q, c_space, c_step, clock, dt_ns, step_ns, n, mark,
+                               counts, vel, n_moved):
+                i = 2 * (n_moved[0] - 1)
+                q[6] = 1.0 if hypot(vel[i], vel[i + 1]) < 1e-7 else 0.0
+        finally:
+            space._locked = False
+            world._in_c_steps = False
+            ml.current, mr.current, u[0], u[1], travelled[0], travelled[1] = q[0:6]
+            robot._resting, robot._om = q[6] != 0.0, q[7]
+            world._phys_ns, world._now = clock[0], clock[1]
+        moved = n_moved[0]
+        if moved:
+            v = ffi.unpack(vel, 2 * moved)
+            d = world.distance_travelled_m
+            for i in range(0, 2 * moved, 2):
+                speed = hypot(v[i], v[i + 1])
+                d += speed * dt
+            robot._speed, world.distance_travelled_m = speed, d
+        c = ffi.unpack(counts, 2 * n + 2)
+        return list(zip(c[0::2], c[1::2]))
+
+    steps._keep = (b, q, k_of, bufs, c_space, c_step)
+    return steps

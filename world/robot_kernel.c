@@ -6,6 +6,7 @@ Python's math module calls too; abs is fabs. The body is read and written throug
 own accessors (cpBodyGetAngle, ...), whose addresses the caller passes. The speed's hypot stays
 with the caller: Python's math.hypot is its own algorithm, not libm's. */
 #include <math.h>
+#include <stdint.h>
 
 #define V_SMOOTH 1e-3            /* world/robot.py V_SMOOTH */
 
@@ -89,3 +90,53 @@ void rk_drive(const rk_body *B, const double *K, double *S)
 
 /* for robot_c.py's check at load: libm's functions, which Python's math module calls */
 double rk_libm(int which, double x) { return which == 0 ? cos(x) : which == 1 ? sin(x) : tanh(x); }
+
+/* World.step_counts in C: the physics steps of a quantum, millisecond by millisecond, as
+   WorldHost.step's loop of World.step + encoder_counts runs them (World._physics_step_fast with
+   this file's rk_drive), the encoder counts after each millisecond.
+
+   Q (in/out): il, ir, u0, u1, travelled_l, travelled_r, resting, om; (in) duty_l, duty_r,
+   sign_l, sign_r, travel, dt, band (how near the threshold, relatively, is too near). CLOCK (in/out): the physics time and the world's time, ns; a
+   collision callback run by the space's step reads CLOCK[0]. Each moving step's body velocity
+   goes to VEL (the caller takes Python's hypot of it: the speed and the distance travelled).
+   COUNTS gets two per millisecond. *MARK is the next millisecond to do, *N_MOVED the moving
+   steps so far.
+   Returns 0 when the quantum is done; 1 when a step left the robot at rest but for a speed too
+   near the 1e-7 m/s threshold to judge without Python's hypot: the caller judges Q[6] and
+   calls again. */
+int rk_steps(const rk_body *B, const double *K, double *Q, void *space, void *space_step,
+             int64_t *clock, int64_t dt_ns, int64_t step_ns, int n_marks, int *mark,
+             int64_t *counts, double *vel, int *n_moved)
+{
+    double S[16];
+    double dt = Q[13], travel = Q[12];
+    for (; *mark < n_marks; ++*mark) {
+        int64_t target = clock[1] + step_ns;
+        while (clock[0] + dt_ns <= target) {
+            clock[0] += dt_ns;
+            if (Q[6] != 0.0 && Q[8] == 0.0 && Q[9] == 0.0)      /* at rest, motors off */
+                continue;
+            S[0] = (double)clock[0] / 1e9; S[1] = dt;
+            S[2] = Q[0]; S[3] = Q[1]; S[4] = Q[2]; S[5] = Q[3];
+            S[6] = Q[8]; S[7] = Q[9]; S[8] = Q[10]; S[9] = Q[11];
+            rk_drive(B, K, S);
+            ((void (*)(void *, double))space_step)(space, dt);
+            Q[0] = S[2]; Q[1] = S[3]; Q[2] = S[4]; Q[3] = S[5]; Q[7] = S[12];
+            vel[2 * *n_moved] = S[10];
+            vel[2 * *n_moved + 1] = S[11];
+            ++*n_moved;
+            Q[4] += Q[2] * dt;
+            Q[5] += Q[3] * dt;
+            int still = fabs(Q[2]) < 1e-7 && fabs(Q[3]) < 1e-7 && fabs(Q[7]) < 1e-7
+                        && fabs(Q[0]) < 1e-7 && fabs(Q[1]) < 1e-7;
+            double v2 = S[10] * S[10] + S[11] * S[11];       /* hypot(vx, vy) < 1e-7 */
+            if (still && fabs(v2 - 1e-14) <= Q[14] * 1e-14)
+                return 1;
+            Q[6] = still && v2 < 1e-14;
+        }
+        clock[1] = target;
+        counts[2 * *mark + 2] = (int64_t)floor(Q[4] / travel * 2000.0);
+        counts[2 * *mark + 3] = (int64_t)floor(Q[5] / travel * 2000.0);
+    }
+    return 0;
+}

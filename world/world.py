@@ -47,6 +47,7 @@ except (ImportError, AttributeError):
 from world import light as light_mod
 from world import robot as robot_mod
 from world import sonar as sonar_mod
+from world import robot_c
 from world import sonar_c
 
 DEFAULTS = {"physics_dt_ns": 1_000_000, "collision_debounce_ns": 100_000_000}
@@ -113,6 +114,9 @@ class World:
         self._cp_space = self.space._space if fast else None
         self._bp = self.robot.body._body if fast else None
         self._has_torches = bool(room.torches)
+        self._in_c_steps = False
+        self._c_clock = None                # the C steps' (physics, world) ns while they run
+        self._steps = robot_c.bind_steps(self) if self.drive == "c" else None
         self._torch_edges = self.light.torch_edges()
         self._torch_next = -math.inf        # the first torch edge after the last look
 
@@ -143,19 +147,24 @@ class World:
         n = self._touching.get(name, 0)
         self._touching[name] = n + 1
         apart = self._last_apart.get(name)
-        if n == 0 and (apart is None or self._phys_ns - apart >= self.cfg["collision_debounce_ns"]):
+        now = self._physics_now()
+        if n == 0 and (apart is None or now - apart >= self.cfg["collision_debounce_ns"]):
             self.collisions += 1
             x, y = self.robot.body.position
             self._events.append({"kind": "collision", "with": name, "x": round(x, 4), "y": round(y, 4),
                                  "speed_mps": round(self.robot.body.velocity.length, 4),
-                                 "t_ns": self._phys_ns})
+                                 "t_ns": now})
 
     def _on_separate(self, arbiter, space, data) -> None:
         name = self._other(arbiter)
         n = max(0, self._touching.get(name, 0) - 1)
         self._touching[name] = n
         if n == 0:
-            self._last_apart[name] = self._phys_ns
+            self._last_apart[name] = self._physics_now()
+
+    def _physics_now(self) -> int:
+        """The physics time of the step a collision callback runs in (a C quantum keeps it)."""
+        return self._c_clock[0] if self._in_c_steps else self._phys_ns
 
     # -- inputs
     def set_motor_inputs(self, left: tuple[int, int], right: tuple[int, int]) -> None:
@@ -179,6 +188,23 @@ class World:
         self._now = target
         if self._has_torches:
             self._check_torches()
+
+    def step_counts(self, n: int, step_ns: int) -> list[tuple[int, int]]:
+        """The encoder counts now and after each of n `step(step_ns)` (WorldHost.step's loop),
+        the steps in C (world/robot_c.py `bind_steps`) where nothing needs Python between them:
+        no torch to watch, no body or shape added to the space since its last step."""
+        sp = self.space
+        if self._steps is None or self._has_torches or sp._bodies_to_check or sp._removed_shapes:
+            counts = [self.encoder_counts()]
+            for _ in range(n):
+                self.step(step_ns)
+                counts.append(self.encoder_counts())
+            return counts
+        counts = self._steps(n, step_ns)
+        if sp._add_later or sp._remove_later or sp._post_step_callbacks:
+            raise RuntimeError("world: a collision callback deferred work to after the step; "
+                               "the fast physics path does not do it (use physics='reference')")
+        return counts
 
     def _physics_step_reference(self) -> None:
         r = self.robot

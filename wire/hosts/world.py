@@ -72,11 +72,7 @@ class WorldHost:
         if self._slip:
             self._step_slipping(t0, t1)
         else:                                    # the same steps, without the faults' bookkeeping
-            counts = world.encoder_counts
-            self._counts = [counts()]
-            for _ in range(t0, t1, ENCODER_STEP_NS):
-                world.step(ENCODER_STEP_NS)
-                self._counts.append(counts())
+            self._counts = world.step_counts(len(range(t0, t1, ENCODER_STEP_NS)), ENCODER_STEP_NS)
         self.clock.now = t1
         for ev in self.world.drain_events():
             self.events(ev)

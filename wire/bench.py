@@ -15,6 +15,8 @@
 * start-up: a run of one quantum, command to its first quantum and command to exit;
 * ISA cycles to a locomotion-board process: posted writes per second, read round trip;
 * the acoustics cost per ping in rooms of 4, 40 and 400 wall faces (wire/bench_acoustics.py);
+* what the walls cost a whole run: CPU ms per virtual second of `wander` in one process in the
+  generated halls of 4 and of 400 faces (the same generator), alternated, min of two each;
 * the sonar board on the 8051 core (SONAR=firmware) alone: its real-time factor;
 * campaign throughput: runs per hour of a campaign of short five-process runs (wander, empty,
   10 virtual s) on a Dask LocalCluster of 1 and of 2 workers (cluster start-up apart).
@@ -180,6 +182,30 @@ def acoustics() -> list[dict]:
     return [acoustics_cost(n) for n in ACOUSTICS_WALLS]
 
 
+ROOM_COST_FACES = (4, 400)
+ROOM_COST_S = 30.0
+
+
+def room_cost() -> dict:
+    """CPU ms per virtual second of a whole wander run (one process, no trace) in halls of 4 and
+    of 400 faces: issue 11's "a 400-segment room costs at most 2x a 4-wall room"."""
+    from wire.bench_acoustics import hall_toml
+    from wire.inproc import run_inprocess
+    best = {n: float("inf") for n in ROOM_COST_FACES}
+    with tempfile.TemporaryDirectory(prefix="bench-rooms-") as tmp:
+        for _ in range(2):
+            for n in ROOM_COST_FACES:
+                room = Path(tmp) / f"hall-{n}.toml"
+                room.write_text(hall_toml(n))
+                cpu0 = time.process_time()
+                run_inprocess("wander", str(room), seed=1, until_s=ROOM_COST_S)
+                best[n] = min(best[n], (time.process_time() - cpu0) / ROOM_COST_S * 1000)
+    lo, hi = ROOM_COST_FACES
+    return {"mission": "wander", "virtual_s": ROOM_COST_S,
+            "cpu_ms_per_vs": {str(n): round(v, 1) for n, v in best.items()},
+            "ratio": round(best[hi] / best[lo], 2)}
+
+
 CAMPAIGN_RUNS = 6                  # wander in `empty`, 10 virtual s each, five processes
 CAMPAIGN_UNTIL_S = 10.0
 
@@ -210,7 +236,7 @@ def campaign_throughput(workers: int, runs: int = CAMPAIGN_RUNS) -> dict:
 def main() -> int:
     results = {"cpus": os.cpu_count(), "calibration": calibration(), "start_up": start_up(),
                "isa": isa_cycles(), "runs": [], "in_process": [], "acoustics": acoustics(),
-               "sonar_firmware": sonar_firmware()}
+               "room_cost": room_cost(), "sonar_firmware": sonar_firmware()}
     for mission, room, until in RUNS:
         for trace in TRACES:
             results["runs"].append(run_sim(mission, room, until, trace))
@@ -259,6 +285,10 @@ def print_table(r: dict) -> None:
     for a in r["acoustics"]:
         print(f"acoustics: {a['walls']} walls {a.get('ms_per_ping')} ms per ping, "
               f"peak {a.get('peak_mb')} MB")
+    rc = r["room_cost"]
+    faces = " / ".join(f"{n} faces {v} ms" for n, v in rc["cpu_ms_per_vs"].items())
+    print(f"room cost: {rc['mission']} in one process, CPU per virtual second: {faces} "
+          f"(ratio {rc['ratio']})")
 
 
 if __name__ == "__main__":

@@ -276,3 +276,61 @@ def test_a_spilled_pin_log_gives_the_same_part(tmp_path):
         log.save(tmp_path / f"p{spill}.pins")
         parts.append(load(tmp_path / f"p{spill}.pins"))
     assert parts[0] == parts[1] and len(parts[0][2]) == 2000 * 24
+
+
+def generated_parts(seed: int, binary: bool = True) -> list:
+    """PinLog parts of three hosts: 1-bit and 8-bit nets, some never declared (x until their
+    first change), repeated levels, equal times across hosts, an END row."""
+    import random
+    from array import array
+    rng = random.Random(seed)
+    parts = []
+    for h in range(3):
+        names = [f"h{h}.S{h}_{k}" for k in range(4)] + [f"h{h}.V{h}_{k}_" for k in range(3)]
+        widths = [1] * 4 + [8] * 3
+        data = array("q")
+        for i, width in enumerate(widths):
+            if rng.random() < 0.7:                               # declared at t = 0
+                data.extend((0, i, rng.randrange(2 if width == 1 else 256)))
+        t = 0
+        for _ in range(400):
+            t += rng.choice((0, 0, 1, 7, 1000))
+            i = rng.randrange(len(widths))
+            top = 2 if widths[i] == 1 else 256
+            level = rng.randrange(top) if binary or widths[i] > 1 else rng.randrange(3)
+            data.extend((t, i, level))
+        data.extend((t + 5, -1, 0))                              # END
+        parts.append((names, widths, data.tobytes()))
+    return parts
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_the_vcd_changes_written_at_once_are_pyvcds_byte_for_byte(tmp_path, seed):
+    """`write_vcd` works the change lines out with numpy; pyvcd's `change`, bit by bit, is the
+    reference. Generated logs (undeclared nets, repeats, equal times, several hosts), and a
+    1-bit net at level 2 (pyvcd compares raw values: the reference path is taken)."""
+    from wire.vcd import write_vcd
+    for binary in (True, False):
+        parts = generated_parts(seed, binary)
+        fast, ref = tmp_path / f"fast{binary}.vcd", tmp_path / f"ref{binary}.vcd"
+        assert write_vcd(fast, parts) == write_vcd(ref, parts, reference=True)
+        assert fast.read_bytes() == ref.read_bytes() and fast.stat().st_size > 5000
+
+
+def test_a_runs_vcd_is_pyvcds_byte_for_byte(tmp_path, light):
+    """The light mission's pins (every board, the ADC's and the UART's) through both writers."""
+    from wire import inproc
+    from wire.vcd import write_vcd
+    got = {}
+
+    def keep(path, parts):
+        got["parts"] = parts
+        return write_vcd(path, parts)
+    mp = pytest.MonkeyPatch()
+    mp.setattr(inproc, "write_vcd", keep)
+    try:
+        run_inprocess("light", "light", seed=1, until_s=1, out_dir=tmp_path / "run", vcd=True)
+    finally:
+        mp.undo()
+    write_vcd(tmp_path / "ref.vcd", got["parts"], reference=True)
+    assert (tmp_path / "run" / "wires.vcd").read_bytes() == (tmp_path / "ref.vcd").read_bytes()

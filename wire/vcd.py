@@ -158,16 +158,22 @@ PIN_HOSTS = ("sonar-board", "locomotion-board", "light-board", "controller")   #
 GTKW = Path(__file__).with_name("wires.gtkw")    # the shipped save file, copied beside the VCD
 
 
-def write_vcd(path: Path, parts: list[tuple[list, list, bytes]]) -> int:
+def write_vcd(path: Path, parts: list[tuple[list, list, bytes]], reference: bool = False) -> int:
     """Merge PinLog parts, in host order, into one VCD file of 1-bit wires (an 8-bit net as
     NAME0..NAME7), with `wires.gtkw` beside it; returns the change count (of the logs' nets).
-    Changes at t = 0 (the declared levels) are the initial values."""
+    Changes at t = 0 (the declared levels) are the initial values.
+
+    pyvcd writes the header and the initial values. The changes after t = 0 are the lines
+    pyvcd's `change` would write, worked out for all of them at once with numpy (`_changes`):
+    a call per bit costs ~3 us, 1.8 s of a 60 s map run's end. `reference=True`, or a 1-bit net
+    at a level other than 0 or 1 (pyvcd compares raw values there), takes pyvcd's `change` bit by
+    bit; tests/test_vcd.py holds the two byte for byte."""
     import numpy as np
     from vcd import VCDWriter
     logs = [np.frombuffer(blob, dtype=np.int64).reshape(-1, 3) for _, _, blob in parts]
     host = np.concatenate([np.full(len(log), h) for h, log in enumerate(logs)]).tolist()
     rows = np.concatenate(logs)
-    order = np.argsort(rows[:, 0], kind="stable").tolist()   # equal times keep host and log order
+    order = np.argsort(rows[:, 0], kind="stable")            # equal times keep host and log order
     nets = [[_wires(name, width) for name, width in zip(names, widths)] for names, widths, _ in parts]
     _check_unique(nets)
     level = [[None] * len(n) for n in nets]
@@ -178,29 +184,89 @@ def write_vcd(path: Path, parts: list[tuple[list, list, bytes]]) -> int:
             level[host[k]][rows[k, 1]] = int(rows[k, 2])
         first += 1
     end = int(rows[:, 0].max()) if len(rows) else 0      # the run's end, or the last change
+    later = order[first:]
+    later = later[rows[later, 1] != END]
     with open(path, "w") as fh:
         w = VCDWriter(fh, timescale="1 ns", date=VCD_DATE, version="limerick-robot wire.vcd")
         wires = [[[w.register_var(scope, var, "wire", size=1, init=_bit(level[h][i], b))
                    for b, (scope, var) in enumerate(n)] for i, n in enumerate(hn)]
                  for h, hn in enumerate(nets)]
-        for k in order[first:]:
-            t, i, new = rows[k].tolist()
-            if i == END:
-                continue
-            h = host[k]
-            old, bits = level[h][i], wires[h][i]
-            level[h][i] = new
-            if len(bits) == 1:
-                w.change(bits[0], t, new)
-                continue
-            moved = (-1 if old is None else old ^ new) & ((1 << len(bits)) - 1)
-            for b, var in enumerate(bits):
-                if moved >> b & 1:
-                    w.change(var, t, new >> b & 1)
-        w.close(end)
+        fast = None if reference else _changes(rows, np.asarray(host), later, wires, level)
+        if fast is None:
+            _changes_pyvcd(w, wires, level, rows, host, later)
+            w.close(end)
+        else:
+            lines, last = fast
+            w.flush()                       # the header and $dumpvars, as the first change would
+            fh.write(lines)
+            if last != end:
+                fh.write(f"#{end}\n")       # close(end)'s closing timestamp
     if GTKW.exists():
         Path(path).with_name(GTKW.name).write_bytes(GTKW.read_bytes())
     return int((rows[:, 1] != END).sum())
+
+
+def _changes_pyvcd(w, wires, level, rows, host, later) -> None:
+    """Every change after t = 0 through pyvcd's `change`, bit by bit (the reference)."""
+    for k in later.tolist():
+        t, i, new = rows[k].tolist()
+        h = host[k]
+        old, bits = level[h][i], wires[h][i]
+        level[h][i] = new
+        if len(bits) == 1:
+            w.change(bits[0], t, new)
+            continue
+        moved = (-1 if old is None else old ^ new) & ((1 << len(bits)) - 1)
+        for b, var in enumerate(bits):
+            if moved >> b & 1:
+                w.change(var, t, new >> b & 1)
+
+
+def _changes(rows, host, later, wires, level) -> tuple[str, int] | None:
+    """The lines `_changes_pyvcd` makes pyvcd write, at once, and the last `#t` written (0:
+    $dumpvars'): for each change the bits that moved from the net's last level (every bit after
+    an unknown one), in bit order, each after `#t` where t differs from the last written. A
+    wire's value in pyvcd is always its net's last level's bit, so "moved" is pyvcd's "differs";
+    None for a 1-bit net at a level other than 0 or 1, where pyvcd compares raw values (the
+    caller takes the reference)."""
+    import numpy as np
+    widths = [len(bits) for hn in wires for bits in hn]
+    net_base = np.cumsum([0] + [len(hn) for hn in wires])[:-1]
+    wire_base = np.cumsum([0] + widths)[:-1]
+    unknown = np.iinfo(np.int64).min                 # a net's level before any (VCD "x")
+    start = np.array([unknown if lv is None else lv for hl in level for lv in hl], dtype=np.int64)
+    t, new = rows[later, 0], rows[later, 2]
+    g = net_base[host[later]] + rows[later, 1]       # each change's net, numbered over the hosts
+    width = np.asarray(widths, dtype=np.int64)[g]
+    if np.any((width == 1) & ((new < 0) | (new > 1))) or np.any((np.asarray(widths) == 1) & (start != unknown)
+                                                                 & ((start < 0) | (start > 1))):
+        return None
+    by_net = np.argsort(g, kind="stable")            # each net's changes in time order
+    prev = np.empty_like(new)
+    prev[by_net] = np.concatenate([[0], new[by_net][:-1]])
+    firsts = np.ones(len(g), dtype=bool)
+    firsts[by_net[1:]] = g[by_net[1:]] != g[by_net[:-1]]
+    prev[firsts] = start[g[firsts]]
+    mask = (np.int64(1) << width) - 1
+    moved = np.where(prev == unknown, mask, (prev ^ new) & mask)
+    top = int(width.max()) if len(width) else 1
+    bit = np.arange(top, dtype=np.int64)
+    written = (moved[:, None] >> bit) & 1 == 1        # (change, bit), in change then bit order
+    k, b = np.nonzero(written)
+    wire = wire_base[g[k]] + b
+    value = (new[k] >> b) & 1
+    idents = [v.ident for hn in wires for bits in hn for v in bits]
+    table = np.array([s for ident in idents for s in ("0" + ident, "1" + ident)], dtype=object)
+    te = t[k]
+    stamp = np.ones(len(te), dtype=bool)             # a `#t` before this line (the first's t > 0)
+    stamp[1:] = te[1:] != te[:-1]
+    out = np.empty(len(te) + int(stamp.sum()), dtype=object)
+    at = np.arange(len(te)) + np.cumsum(stamp)
+    out[at] = table[2 * wire + value]
+    out[at[stamp] - 1] = ["#%d" % x for x in te[stamp].tolist()]
+    if not len(out):
+        return "", 0
+    return "\n".join(out.tolist()) + "\n", int(te[-1])
 
 
 def _wires(name: str, width: int) -> list[tuple[str, str]]:

@@ -249,23 +249,35 @@ def _changes(rows, host, later, wires, level) -> tuple[str, int] | None:
     prev[firsts] = start[g[firsts]]
     mask = (np.int64(1) << width) - 1
     moved = np.where(prev == unknown, mask, (prev ^ new) & mask)
-    top = int(width.max()) if len(width) else 1
-    bit = np.arange(top, dtype=np.int64)
-    written = (moved[:, None] >> bit) & 1 == 1        # (change, bit), in change then bit order
-    k, b = np.nonzero(written)
-    wire = wire_base[g[k]] + b
-    value = (new[k] >> b) & 1
     idents = [v.ident for hn in wires for bits in hn for v in bits]
     table = np.array([s for ident in idents for s in ("0" + ident, "1" + ident)], dtype=object)
+    chunks, last = [], 0
+    for c in range(0, len(moved), CHANGES_AT_ONCE):   # small arrays: fresh pages cost here
+        part = slice(c, c + CHANGES_AT_ONCE)
+        text, last = _change_lines(t[part], g[part], new[part], moved[part], int(width.max()),
+                                   wire_base, table, last)
+        chunks.append(text)
+    return "".join(chunks), last
+
+
+CHANGES_AT_ONCE = 1 << 15
+
+
+def _change_lines(t, g, new, moved, top, wire_base, table, last) -> tuple[str, int]:
+    """`_changes`' lines for a run of changes, after the last `#t` written before them."""
+    import numpy as np
+    k, b = np.nonzero((moved[:, None] >> np.arange(top)) & 1)   # (change, bit) written, in order
+    if not len(k):
+        return "", last
+    value = (new[k] >> b) & 1
     te = t[k]
-    stamp = np.ones(len(te), dtype=bool)             # a `#t` before this line (the first's t > 0)
+    stamp = np.empty(len(te), dtype=bool)            # a `#t` before this line
+    stamp[0] = te[0] != last
     stamp[1:] = te[1:] != te[:-1]
     out = np.empty(len(te) + int(stamp.sum()), dtype=object)
     at = np.arange(len(te)) + np.cumsum(stamp)
-    out[at] = table[2 * wire + value]
+    out[at] = table[2 * (wire_base[g[k]] + b) + value]
     out[at[stamp] - 1] = ["#%d" % x for x in te[stamp].tolist()]
-    if not len(out):
-        return "", 0
     return "\n".join(out.tolist()) + "\n", int(te[-1])
 
 

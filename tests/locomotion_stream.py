@@ -1,7 +1,8 @@
 """Record the locomotion board's side of a run, replay it on a fresh board, time the replay.
 
 The board process sees only five calls (LocomotionHost, wire/hosts): `cycle_write`,
-`cycle_read`, `begin`, `end_quantum`, `done`. `record()` runs a mission in process with a
+`cycle_read`, `begin`, `end_quantum`, `done` (and in one process `cycle_write_burst`, logged as
+its writes). `record()` runs a mission in process with a
 wrapper that logs every one of them with its arguments; `replay()` drives a fresh host, or a
 `Rig` (the host's calls on a bare board built with any options), from the log and returns
 everything that leaves the board: each read's value, each `done()` (PWM/SIGN), every event,
@@ -58,6 +59,10 @@ def record(mission: str = "map", room: str = "thesis-fig81", seed: int = 1,
         def cycle_write(self, address, value, t, *rest):
             log.append(("w", address, value, t))
             super().cycle_write(address, value, t, *rest)
+
+        def cycle_write_burst(self, cycles):
+            log.extend(("w", address, value, t) for address, value, t in cycles)
+            super().cycle_write_burst(cycles)
 
         def cycle_read(self, address, t, *rest):
             log.append(("r", address, t))

@@ -258,3 +258,33 @@ def test_encoder_marks_keep_the_place_of_scheduled_counts(serve):
     for shift in (-1, 1):         # counts before / after every sample on a mark: both are wrong
         ShiftedRig.shift = shift
         assert rig_outputs(ShiftedRig(), log)["motors"] != ref["motors"]
+
+
+def test_a_burst_of_writes_in_one_call_is_the_writes_one_by_one(map_stream):
+    """`LocomotionHost.cycle_write_burst` (the in-process bus master's bursts): the recorded
+    stream's runs of writes in calls of up to seven give the reads, PWM/SIGN, events, stats
+    and chip state that `cycle_write` one by one gives."""
+    def by_bursts(host, log):
+        reads, dones, run = [], [], []
+        for rec in log + [("end",)]:
+            if rec[0] == "w" and len(run) < 7:
+                run.append((rec[1], rec[2], rec[3]))
+                continue
+            if run:
+                host.cycle_write_burst(run)
+                run = []
+            if rec[0] == "w":
+                run.append((rec[1], rec[2], rec[3]))
+            elif rec[0] == "b":
+                host.begin(rec[1], rec[2])
+            elif rec[0] == "e":
+                host.end_quantum(rec[1])
+            elif rec[0] == "d":
+                dones.append(host.done())
+            elif rec[0] == "r":
+                reads.append(host.cycle_read(rec[1], rec[2]))
+        return reads, dones
+    one, burst = S.make_host(), S.make_host()
+    expected = S.drive(one, map_stream)
+    assert by_bursts(burst, map_stream) == expected and any(d[0] for d in expected[1])
+    assert S.outputs(burst) == S.outputs(one) and burst.writes == one.writes > 16000

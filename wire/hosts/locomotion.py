@@ -173,6 +173,29 @@ class LocomotionHost(BoardHost):
             return m.MOTORS.pack(0, left.sign, 0, right.sign)
         return m.MOTORS.pack(left.pwm_duty, left.sign, right.pwm_duty, right.sign)
 
+    def cycle_write_burst(self, cycles: list[tuple[int, int, int]]) -> None:
+        """`cycle_write` for each (address, value, t), in one call (the bus master's burst, when
+        the board is in the same process: wire/inproc.py): `serve_packet`'s write path."""
+        sched, board = self.sched, self.board
+        heap, io_write, writers = sched.heap, board.io_write, board.decoded_writers()
+        decoded = 0
+        for address, value, t in cycles:
+            if t >= self._mark_t:
+                self._encoders_to(t)
+                sched.run_until(t)
+            elif heap and heap[0][0] <= t:
+                sched.run_until(t)
+            elif t > sched.now:
+                sched.now = t
+            write = writers.get(address)
+            if write is None:
+                io_write(address, value)         # not decoded: reported (and counted)
+            else:
+                decoded += 1
+                write(value & 0xFF)
+        self.writes += len(cycles)
+        board.count_io_writes(decoded)
+
 
 def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel, progress=NoProgress()) -> None:
     """Per quantum: the world's TICK (encoder counts), the controller's cycles up to its END

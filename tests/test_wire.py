@@ -136,7 +136,7 @@ def test_fast_asc_lines_match_python_cans_own(tmp_path):
 
 def test_a_write_burst_gives_the_bus_what_the_writes_one_by_one_give(tmp_path):
     """Write_To_Register's seven cycles in one call, general (`write_burst`) or by their fixed
-    addresses (`posted_run`): same records on the board's channel, same counts and same bus.asc
+    addresses (`fixed_burst`): same records on the board's channel, same counts and same bus.asc
     lines as seven `write`s."""
     from wire.busmaster import RemoteBoard
     from wire.channel import Channel
@@ -144,15 +144,15 @@ def test_a_write_burst_gives_the_bus_what_the_writes_one_by_one_give(tmp_path):
     cycles = [(0x303, 0x80, 1000), (0x300, 0xFD, 2000), (0x302, 0x20, 3000), (0x300, 0xFF, 4000),
               (0x302, 0x55, 5000), (0x300, 0xF7, 6000), (0x300, 0xFF, 7000)]
     got = []
-    for way in ("one by one", "burst", "posted run"):
+    for way in ("one by one", "burst", "fixed burst"):
         a, b = Channel.pair("t")
         trace = BusTrace(tmp_path / f"bus{way}.asc")
         bus = BusMaster({"locomotion-board": RemoteBoard(a)}, trace)
         if way == "burst":
             bus.write_burst(cycles)
-        elif way == "posted run":
+        elif way == "fixed burst":
             addresses, values, times = zip(*cycles)
-            bus.posted_run(addresses).write(values, times)
+            bus.fixed_burst(addresses).write(values, times)
         else:
             for address, value, t in cycles:
                 bus.write(address, value, t)
@@ -166,9 +166,10 @@ def test_a_write_burst_gives_the_bus_what_the_writes_one_by_one_give(tmp_path):
     assert got[0][1] == 7 and got[0][0].endswith(b'{"behaviour":"x"}')
 
 
-def test_a_posted_run_is_only_offered_where_the_general_path_would_post_in_one_call():
-    """Faults on the bus, a board in the same process, a board that acknowledges each write, or
-    addresses of two boards: `posted_run` says None, and the cycles take the general path."""
+def test_a_fixed_burst_is_only_offered_where_the_general_path_takes_one_call():
+    """Faults on the bus, a board that acknowledges each write, a board with no burst call, or
+    addresses of two boards: `fixed_burst` says None, and the cycles take the general path. A
+    board host in the same process gets the cycles in one `cycle_write_burst`."""
     from wire.busmaster import RemoteBoard
     from wire.channel import Channel
     from wire.faults import Fault, FaultSet
@@ -176,14 +177,26 @@ def test_a_posted_run_is_only_offered_where_the_general_path_would_post_in_one_c
     a, _b = Channel.pair("t")
     c, _d = Channel.pair("t")
     loco = (0x303, 0x302, 0x300)
-    assert BusMaster({"locomotion-board": RemoteBoard(a)}, BusTrace(None)).posted_run(loco)
-    assert BusMaster({"locomotion-board": object()}, BusTrace(None)).posted_run(loco) is None
+    assert BusMaster({"locomotion-board": RemoteBoard(a)}, BusTrace(None)).fixed_burst(loco)
+    assert BusMaster({"locomotion-board": object()}, BusTrace(None)).fixed_burst(loco) is None
     acked = BusMaster({"locomotion-board": RemoteBoard(a, posted=False)}, BusTrace(None))
-    assert acked.posted_run(loco) is None
+    assert acked.fixed_burst(loco) is None
     two = BusMaster({"locomotion-board": RemoteBoard(a), "light-board": RemoteBoard(c)}, BusTrace(None))
     light = min(addr for addr, target in two.decode.items() if target is not None
                 and target is not two.decode[0x300])
-    assert two.posted_run((light,)) and two.posted_run((0x300, light)) is None
+    assert two.fixed_burst((light,)) and two.fixed_burst((0x300, light)) is None
     faults = FaultSet([Fault("f", "isa-bus", "drop-cycle", rate=0.5)], 1, lambda ev: None)
     faulty = BusMaster({"locomotion-board": RemoteBoard(a)}, BusTrace(None), faults=faults)
-    assert faulty.posted_run(loco) is None
+    assert faulty.fixed_burst(loco) is None
+
+    class Host:
+        def __init__(self):
+            self.got = []
+
+        def cycle_write_burst(self, cycles):
+            self.got.append(cycles)
+    host = Host()
+    bus = BusMaster({"locomotion-board": host}, BusTrace(None))
+    bus.fixed_burst(loco).write((0x80, 0x25, 0xFD), (1000, 2000, 3000))
+    assert host.got == [[(0x303, 0x80, 1000), (0x302, 0x25, 2000), (0x300, 0xFD, 3000)]]
+    assert bus.writes == 3 and bus.writes_by_address == {0x303: 1, 0x302: 1, 0x300: 1}

@@ -77,14 +77,17 @@ class BusMaster:
         self.writes += len(cycles)
         self.trace.writes(cycles)
 
-    def posted_run(self, addresses: tuple[int, ...]) -> "PostedRun | None":
-        """A `PostedRun` for writes to these addresses, in this order, when `write_burst` would
-        hand them to one posted RemoteBoard in one call (no faults on the bus); else None."""
+    def fixed_burst(self, addresses: tuple[int, ...]) -> "FixedBurst | None":
+        """A `FixedBurst` for writes to these addresses, in this order, when `write_burst` would
+        hand them to one board in one call (no faults on the bus): packed for a posted
+        RemoteBoard, or given as cycles to a board host in the same process; else None."""
         target = self.decode.get(addresses[0])
-        if (self.faults is not None or not isinstance(target, RemoteBoard) or not target.posted
-                or any(self.decode.get(a) is not target for a in addresses)):
+        if (self.faults is not None or any(self.decode.get(a) is not target for a in addresses)
+                or not hasattr(target, "cycle_write_burst")):
             return None
-        return PostedRun(self, target, addresses)
+        if isinstance(target, RemoteBoard):
+            return FixedBurst(self, target, addresses) if target.posted else None
+        return FixedBurst(self, None, addresses, target.cycle_write_burst)
 
     def end_quantum(self, t1: int, status: dict | None = None) -> None:
         for target in self.targets:
@@ -152,14 +155,16 @@ class RemoteBoard:
         self.buf.clear()
 
 
-class PostedRun:
-    """`BusMaster.write_burst` for a fixed sequence of addresses to one posted RemoteBoard:
-    the same bytes in its buffer, the same counts and trace entries, from the values and times
-    alone in one struct call. (Write_To_Register posts ~580 such bursts per virtual second; the
+class FixedBurst:
+    """`BusMaster.write_burst` for a fixed sequence of addresses to one board: the same cycles,
+    counts and trace entries from the values and times alone. To a posted RemoteBoard, the
+    records its buffer would get, in one struct call; to a host in the same process, its
+    `cycle_write_burst`. (Write_To_Register makes ~580 such bursts per virtual second; the
     general path spends ~5 us on each finding again that they all go to the locomotion board.)"""
 
-    def __init__(self, bus: BusMaster, board: RemoteBoard, addresses: tuple[int, ...]):
-        self.bus, self.board, self.addresses = bus, board, addresses
+    def __init__(self, bus: BusMaster, board: RemoteBoard | None, addresses: tuple[int, ...],
+                 host_burst=None):
+        self.bus, self.board, self.addresses, self.host_burst = bus, board, addresses, host_burst
         self.kinds = (m.CYCLE_WRITE,) * len(addresses)
         self.record = m.run_of("BBHq", len(addresses))
         self.per_address = tuple(Counter(addresses).items())
@@ -167,9 +172,12 @@ class PostedRun:
     def write(self, values: tuple[int, ...], times: tuple[int, ...]) -> None:
         """The burst's cycles: values (0..255) and times, one per address."""
         board, bus = self.board, self.bus
-        board.buf += self.record.pack(*chain.from_iterable(zip(self.kinds, values, self.addresses, times)))
-        if len(board.buf) >= board.FLUSH_AT:
-            board._send()
+        if board is None:
+            self.host_burst(list(zip(self.addresses, values, times)))
+        else:
+            board.buf += self.record.pack(*chain.from_iterable(zip(self.kinds, values, self.addresses, times)))
+            if len(board.buf) >= board.FLUSH_AT:
+                board._send()
         by_address = bus.writes_by_address
         for address, n in self.per_address:
             by_address[address] = by_address.get(address, 0) + n

@@ -69,7 +69,7 @@ class ControllerHost:
                              if lf.fault.kind in ("break", "baud-drift")]
         self._line_t = 0
         self.bus = BusMaster(targets, self.bus_trace, plat, self.faults)
-        self._runs: dict = {}              # outportb_run's PostedRun (or False) per port sequence
+        self._runs: dict = {}              # outportb_run's FixedBurst (or False) per port sequence
         self.packets: list[tuple] = []
         self.line_bytes = 0
         self.bb = Blackboard()
@@ -132,10 +132,10 @@ class ControllerHost:
             self.bus.write_burst(out)
 
     def outportb_run(self, before, after, t: int, t_after: int, cycle_ns: int) -> bool:
-        """Write_To_Register's burst (three `outportb`s, CPU time, four) posted in one step when
-        its ports go to one posted board (`BusMaster.posted_run`): the cycles `outportb_burst`
-        would give, at t, t + cycle_ns, ... and t_after, .... False: another shape or route, for
-        the kernel's general path."""
+        """Write_To_Register's burst (three `outportb`s, CPU time, four) in one step when its
+        ports go to one board (`BusMaster.fixed_burst`): the cycles `outportb_burst` would give,
+        at t, t + cycle_ns, ... and t_after, .... False: another shape or route, for the
+        kernel's general path."""
         if len(before) != 3 or len(after) != 4:
             return False
         (p0, v0), (p1, v1), (p2, v2) = before
@@ -143,7 +143,7 @@ class ControllerHost:
         ports = (p0, p1, p2, p3, p4, p5, p6)
         run = self._runs.get(ports)
         if run is None:
-            run = self._runs[ports] = self._posted_run(ports)
+            run = self._runs[ports] = self._fixed_burst(ports)
         if not run:
             return False
         run.write((v0 & 0xFF, v1 & 0xFF, v2 & 0xFF, v3 & 0xFF, v4 & 0xFF, v5 & 0xFF, v6 & 0xFF),
@@ -151,12 +151,12 @@ class ControllerHost:
                    t_after + 2 * cycle_ns, t_after + 3 * cycle_ns))
         return True
 
-    def _posted_run(self, ports: tuple[int, ...]):
-        """The bus's PostedRun for these ports, or False (COM2 among them, or not postable)."""
+    def _fixed_burst(self, ports: tuple[int, ...]):
+        """The bus's FixedBurst for these ports, or False (COM2 among them, or no such burst)."""
         addresses = tuple(p & 0x3FF for p in ports)
         if any(self.com2_base <= a < self.com2_base + 8 for a in addresses):
             return False
-        return self.bus.posted_run(addresses) or False
+        return self.bus.fixed_burst(addresses) or False
 
     def _rx_char(self, t: int, byte: int, errors) -> None:
         if self.serial_log is not None:

@@ -166,7 +166,8 @@ class ControllerHost:
         self.packets.append((round(t_s, 6), *list(distances)[:9]))
 
     def begin(self, t0: int, frames: list[tuple[int, int, int]]) -> None:
-        self._marks = self._running = self._mark()
+        if self.hold:                        # only truncate() reads them (five processes)
+            self._marks = self._running = self._mark()
         self.sched.run_until(t0)
         if frames and self.line_in is not None:
             data = self.line_in(len(frames))

@@ -21,7 +21,8 @@ Bursts: `outportb_burst(before, spin_ns, after)` is a run of `outportb`s, CPU ti
 `outportb`s, with the virtual times the calls one by one would have; when no tick and no
 `run_until` limit falls inside the run, it goes to the bus in one loop (Write_To_Register's 7
 cycles), or in one call to the io's `outportb_run(before, after, t_ns, t_after_ns, cycle_ns)`
-(a burst by its shape) or `outportb_burst([(port, value, t_ns), ...])` if the io has one; otherwise it is taken call by call, so a tick inside it preempts at the same cycle. A task
+(a burst by its shape) or `outportb_burst([(port, value, t_ns), ...])` if the io has one;
+otherwise it is taken call by call, so a tick inside it preempts at the same cycle. A task
 that yields hands the CPU straight to the task run_until's loop would pick next.
 
 Not modelled: semaphores/mailboxes/queues (the program uses none), OSTaskSuspend, OSSched locks,

@@ -13,7 +13,7 @@ PY_SOURCES := $(shell find controller emulators wire world -name '*.py' -not -pa
 # command-line variable, so that wire.sim refuses a misspelt one (UNTILL=5) with the list of known
 # ones instead of make dropping it. Values are passed unexpanded and single-quoted (OUT with spaces).
 SIM_VARS  := MISSION ROOM SEED UNTIL SPEED FAULTS OUT START MAP DEST TARGET SENSOR7 DEFUZZ TRACE VCD BUSLOG OVERWRITE WATCHDOG AFFINITY PARAMS CONTROLLER PROGRAM CONTROLLER_WAIT VIEW PAUSED CONSOLE SONAR SONAR_IMAGE
-MAKE_VARS := PYTHON SONAR_PORT BUS RUN C_PROGRAM CC MCS51_CORE MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
+MAKE_VARS := PYTHON SONAR_PORT BUS RUN C_PROGRAM CC MCS51_CORE LOCO_CORE MAKEFLAGS MFLAGS MAKEOVERRIDES SHELL
 CMDLINE_VARS = $(foreach v,$(.VARIABLES),$(if $(filter command line,$(origin $(v))),$(v)))
 shell_quote = '$(subst ','\'',$(1))'
 SIM_ARGS = $(strip $(foreach v,$(filter-out $(CMDLINE_VARS),$(SIM_VARS)),$(if $(value $(v)),$(call shell_quote,$(v)=$(value $(v))))) \

@@ -17,6 +17,13 @@ from emulators.boards.locomotion import LocomotionBoard
 SECOND = 1_000_000_000
 
 
+@pytest.fixture(autouse=True)
+def python_host(monkeypatch):
+    """These are the Python host's paths (tests/test_locomotion_compiled.py holds the compiled
+    board to them)."""
+    monkeypatch.setenv("LOCO_CORE", "python")
+
+
 def both(log, faults=(), **kw):
     fast, ref = S.Rig(faults, fast_path=True, **kw), S.Rig(faults, fast_path=False, **kw)
     return S.replay(log, fast), S.replay(log, ref)

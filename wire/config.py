@@ -355,6 +355,7 @@ def from_variables(v: dict[str, str | None]) -> RunConfig:
     _sonar(cfg, v.get("SONAR"), v.get("SONAR_IMAGE"))
     if cfg.sonar == "firmware":
         _mcs51_core()
+    _loco_core()
     return cfg
 
 
@@ -437,6 +438,20 @@ def _mcs51_core() -> None:
         why = compiled.available()
         if why is not None and want == "compiled":
             raise ConfigError(f"MCS51_CORE=compiled: {why}")
+
+
+def _loco_core() -> None:
+    """LOCO_CORE (environment): python or compiled (README "Compiled locomotion core"); with
+    compiled the core is built now, before any process starts (and it cannot be: one line, exit 2)."""
+    from emulators.boards import locomotion_compiled
+    try:
+        want = locomotion_compiled.choice()
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    if want == "compiled":
+        why = locomotion_compiled.why_not()
+        if why is not None:
+            raise ConfigError(f"LOCO_CORE=compiled: {why}")
 
 
 def _map(text: str) -> str:

@@ -5,6 +5,9 @@ declarations, the flags, the Python and numpy (a changed input is a new name, so
 is never loaded; older builds of the same kernel are removed). Compiling goes through a
 temporary directory and one rename, so processes that start at once race harmlessly.
 `load` returns the module, or None with the reason; the caller falls back to its Python path.
+A kernel may be several C files (`source` a tuple of paths: compiled as one unit, in order), and
+one that takes no numpy arrays says `numpy_abi=False`: its name leaves numpy out and its process
+does not import it (the locomotion board's, emulators/boards/locomotion_compiled.py).
 """
 from __future__ import annotations
 
@@ -16,21 +19,33 @@ import sysconfig
 import zlib
 from pathlib import Path
 
-import numpy as np
-
 BUILD_DIR = Path(__file__).resolve().parents[1] / "build"
 # IEEE arithmetic as Python and numpy do it: no fused multiply-add where they round twice
 CFLAGS = ["-O2", "-ffp-contract=off", "-fno-fast-math", "-std=c99", "-D_DEFAULT_SOURCE"]
 
 
-def module_name(prefix: str, source: Path, cdef: str, cflags: list[str]) -> str:
+def _sources(source) -> tuple[Path, ...]:
+    return tuple(source) if isinstance(source, (tuple, list)) else (source,)
+
+
+def _text(source) -> str:
+    """The C text of the kernel: its files in order, each marked with #line for the compiler."""
+    return "".join(f'#line 1 "{p}"\n{p.read_text()}\n' for p in _sources(source)) \
+        if isinstance(source, (tuple, list)) else source.read_text()
+
+
+def module_name(prefix: str, source, cdef: str, cflags: list[str], numpy_abi: bool = True) -> str:
     """Named by its inputs (CRC-32 and Adler-32 of them: hashlib would load OpenSSL at start-up)."""
-    data = b"\0".join((source.read_bytes(), cdef.encode(), " ".join(cflags).encode(), sys.version.encode(),
-                       (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), np.__version__.encode()))
+    abi = b""
+    if numpy_abi:
+        import numpy as np
+        abi = np.__version__.encode()
+    data = b"\0".join((*(p.read_bytes() for p in _sources(source)), cdef.encode(), " ".join(cflags).encode(),
+                       sys.version.encode(), (sysconfig.get_config_var("EXT_SUFFIX") or "").encode(), abi))
     return f"{prefix}{zlib.crc32(data):08x}{zlib.adler32(data):08x}"
 
 
-def build(name: str, prefix: str, source: Path, cdef: str, cflags: list[str], build_dir: Path) -> Path:
+def build(name: str, prefix: str, source, cdef: str, cflags: list[str], build_dir: Path) -> Path:
     """Compile the kernel into build_dir (atomically) and remove its older builds."""
     import contextlib
     import io
@@ -39,7 +54,7 @@ def build(name: str, prefix: str, source: Path, cdef: str, cflags: list[str], bu
     import cffi
     ffi = cffi.FFI()
     ffi.cdef(cdef)
-    ffi.set_source(name, source.read_text(), extra_compile_args=cflags, libraries=["m"])
+    ffi.set_source(name, _text(source), extra_compile_args=cflags, libraries=["m"])
     build_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=build_dir, prefix=".build-") as tmp:
         with contextlib.redirect_stdout(io.StringIO()):
@@ -60,10 +75,10 @@ def _import(name: str, path: Path):
     return mod
 
 
-def load(prefix: str, source: Path, cdef: str, cflags: list[str], build_dir: Path):
+def load(prefix: str, source, cdef: str, cflags: list[str], build_dir: Path, numpy_abi: bool = True):
     """(module, None), or (None, why not): no cffi, no compiler, a failed build."""
     try:
-        name = module_name(prefix, source, cdef, cflags)
+        name = module_name(prefix, source, cdef, cflags, numpy_abi)
         path = build_dir / (name + (sysconfig.get_config_var("EXT_SUFFIX") or ".so"))
         if not path.exists():
             path = build(name, prefix, source, cdef, cflags, build_dir)
@@ -76,23 +91,24 @@ def load(prefix: str, source: Path, cdef: str, cflags: list[str], build_dir: Pat
 
 
 
-def load_checked(loaded: list, prefix: str, source: Path, cdef: str, cflags: list[str],
-                 build_dir: Path, check, fallback: str):
+def load_checked(loaded: list, prefix: str, source, cdef: str, cflags: list[str],
+                 build_dir: Path, check, fallback: str, numpy_abi: bool = True, who: str = "world"):
     """`load`, then `check(module)` (None, or why it fails), once per process (`loaded` keeps the
     answer): the module, or None with one line on stderr naming the fallback and why."""
     if loaded:
         return loaded[0]
-    mod, why = load(prefix, source, cdef, cflags, build_dir)
+    mod, why = load(prefix, source, cdef, cflags, build_dir, numpy_abi)
     if mod is not None:
         why = check(mod)
     if why:
-        print(f"world: {fallback} (the C kernel is unavailable: {why})", file=sys.stderr)
+        print(f"{who}: {fallback} (the C kernel is unavailable: {why})", file=sys.stderr)
         mod = None
     loaded.append(mod)
     return mod
 
 if __name__ == "__main__":           # `python -m world.ckernel`: build them now (make .venv/.installed)
+    from emulators.boards import locomotion_compiled
     from world import robot_c, sonar_c
-    for kernel in (sonar_c.load(), robot_c.load()):
+    for kernel in (sonar_c.load(), robot_c.load(), locomotion_compiled.load()):
         if kernel is not None:
             print(f"world: C kernel {Path(kernel.__file__).relative_to(BUILD_DIR.parent)}")

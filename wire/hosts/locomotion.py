@@ -2,6 +2,12 @@
 
 `run_locomotion` alternates with the world every quantum: the world's encoder counts of the
 quantum, then the controller's cycles up to its END, then PWM/SIGN back to the world.
+
+The core is chosen per run at the start (`choose_core`): the compiled board
+(emulators/boards/locomotion_compiled.py, the chips and this host's quantum in C) unless
+LOCO_CORE=python, or the run needs the Python board, the reference, for the whole run: a pin log
+(TRACE=1 VCD=1), or any fault on the board's wires (stuck port bits, unplug). Without a C
+compiler or cffi the Python board runs and one line on stderr says so.
 """
 from __future__ import annotations
 
@@ -31,10 +37,26 @@ class LocomotionHost(BoardHost):
         self.board.on_line_fault = self._line_fault_fired
         self._marks: list[tuple[int, int, int, int]] = []  # (t, seq, left, right), latest first
         self._mark_t = NEVER                               # the next mark's time; see `begin`
+        self.core, self.c = self.choose_core(), None
+        if self.core == "compiled":           # the C board takes over the Python one's state
+            from emulators.boards.locomotion_compiled import CompiledLocomotion, load
+            self.c = self.board = CompiledLocomotion(self.board, self.sched, self.events, load())
         # the chips behind motor_outputs()["left"] and ["right"], the world's two motors
         chips = {name: self.board.hctl[side]
                  for side, name in self.board.wiring.motor_names.items()}
         self._motor_chips = chips["left"], chips["right"]
+
+    def choose_core(self) -> str:
+        """"compiled" or "python" for this run: LOCO_CORE (python, compiled; unset: compiled
+        when it can be built), and Python whenever the run needs the reference board."""
+        from emulators.boards import locomotion_compiled
+        if locomotion_compiled.choice() == "python" or self.pins.enabled:
+            return "python"
+        if self.faults.wires("board-locomotion", *self.PORT_WIRES):
+            return "python"
+        if locomotion_compiled.unsupported(self.board) or locomotion_compiled.load() is None:
+            return "python"
+        return "compiled"
 
     def _make_board(self):
         from emulators.boards.locomotion import LocomotionBoard
@@ -69,6 +91,11 @@ class LocomotionHost(BoardHost):
                 self.faults.fired(lf, self.sched.now, before=before, line=after)
 
     def begin(self, t0: int, payload: bytes) -> None:
+        if self.c is not None:
+            return self.c.begin(t0, payload)
+        self._begin(t0, payload)
+
+    def _begin(self, t0: int, payload: bytes) -> None:
         """The world has already stepped this quantum: its counts at t0, t0 + 1 ms, ... reach the
         encoder inputs at those times, so the HCTLs' 4.096 ms samples see the wheels exactly.
 
@@ -108,6 +135,8 @@ class LocomotionHost(BoardHost):
             self.board.set_encoders(*counts)
 
     def cycle_write(self, address: int, value: int, t: int) -> None:
+        if self.c is not None:
+            return self.c.write(address, value, t)
         if t >= self._mark_t:
             self._encoders_to(t)
         self.sched.run_until(t)                 # BoardHost.cycle_write's, without a layer
@@ -115,11 +144,15 @@ class LocomotionHost(BoardHost):
         self.board.io_write(address, value)
 
     def cycle_read(self, address: int, t: int) -> int:
+        if self.c is not None:
+            return self.c.read(address, t)
         if t >= self._mark_t:
             self._encoders_to(t)
         return super().cycle_read(address, t)
 
     def end_quantum(self, t1: int, status=None) -> None:
+        if self.c is not None:
+            return self.c.end_quantum(t1)
         self._encoders_to(t1)
         self.sched.run_until(t1)
 
@@ -127,6 +160,8 @@ class LocomotionHost(BoardHost):
         """`serve_bus_packet(self, bus, pkt)` in one call: the same cycles at the same times, the
         Scheduler run only when its next event is due by a cycle's time (else `now` is set to the
         cycle's time, as `run_until` would leave it); returns the bytes after END, or None."""
+        if self.c is not None:
+            return self._serve_compiled(bus, pkt)
         sched, board = self.sched, self.board
         heap, io_write, io_read = sched.heap, board.io_write, board.io_read
         writers = board.decoded_writers()
@@ -165,6 +200,21 @@ class LocomotionHost(BoardHost):
         if whole != len(pkt):
             m.CYCLE.unpack_from(pkt, whole)       # a cut record: the error serve_bus_packet raises
         return None
+
+    def _serve_compiled(self, bus: Channel, pkt: bytes) -> bytes | None:
+        size = m.CYCLE.size
+        whole = len(pkt) // size
+        end = self.c.serve(pkt, whole, bus.send)
+        if end is not None:
+            return pkt[end * size:]
+        if whole * size != len(pkt):
+            m.CYCLE.unpack_from(pkt, whole * size)   # a cut record: the error serve_bus_packet raises
+        return None
+
+    def stats(self) -> dict:
+        if self.c is not None:
+            self.reads, self.writes = self.c.host_counts()
+        return super().stats()
 
     def done(self) -> bytes:
         """PWM/SIGN for the world; an unplugged board drives nothing (counted by the bus master)."""

@@ -372,3 +372,87 @@ def test_a_sample_tied_with_a_mark_by_number_in_lockstep(monkeypatch):
 def test_profiles_to_their_end_in_lockstep(monkeypatch, seed):
     out = lockstep(profiles_stream(seed), monkeypatch, "packet")
     assert len(set(out["dones"])) > 40
+
+
+# ---- the process's loop (run_locomotion) on sockets ---------------------------------------------
+def loop_run(core, log, monkeypatch, progress=None, cut_at=None, close_at=None) -> dict:
+    """run_locomotion in a thread on two socket pairs, this thread playing the world (TICK, DONE)
+    and the controller (its packets, waiting for each read's answer); what came back."""
+    import threading
+    from wire.channel import Channel
+    from wire.hosts.locomotion import run_locomotion
+    from wire.progress import NoProgress
+    host = make(core, monkeypatch)
+    world, tick = Channel.pair("tick")
+    ctl, bus = Channel.pair("bus")
+    raised = []
+
+    def board():
+        try:
+            run_locomotion(host, tick, bus, progress or NoProgress())
+        except Exception as exc:
+            raised.append(exc)
+    thread = threading.Thread(target=board)
+    thread.start()
+    replies, dones, quanta = [], [], 0
+    ends = iter([rec[1] for rec in log if rec[0] == "e"])
+    for rec in S.packets(log):
+        if rec[0] == "b":
+            world.send(S.m.tick(rec[1], next(ends), rec[2]))
+        elif rec[0] == "q":
+            quanta += 1
+            if quanta == close_at:
+                ctl.close()
+                break
+            cut = cut_at is not None and quanta >= cut_at and len(rec[1]) > 1
+            for pkt in rec[1]:
+                ctl.send(pkt + b"\x01\x02" if cut else pkt)     # a cut record after a read
+                if S.m.CYCLE.unpack_from(pkt, len(pkt) - 12)[0] == S.m.CYCLE_READ:
+                    replies.append(ctl.recv())
+                if cut:
+                    break
+            if cut:
+                break
+        else:
+            dones.append(world.recv())
+    else:
+        world.send(S.m.stop(0, "limit"))
+    thread.join(0.5)
+    world.close()                        # a board still waiting gets ChannelClosed
+    ctl.close()
+    thread.join(10)
+    assert not thread.is_alive()
+    out = S.outputs(host)
+    return {"replies": replies, "dones": dones, "raised": [(type(e), str(e)) for e in raised],
+            "events": out["events"], "stats": out["stats"], "hctl": out["hctl"], "ppi": out["ppi"]}
+
+
+def test_the_compiled_loop_sends_what_the_python_loop_sends(fuzzy_stream, map_stream, monkeypatch):
+    from wire.hosts.locomotion import CompiledLoop
+    calls = []
+    monkeypatch.setattr(CompiledLoop, "run", lambda self, run=CompiledLoop.run: (calls.append(1), run(self))[1])
+    for log in (fuzzy_stream, map_stream[:60000]):
+        py, c = loop_run("python", log, monkeypatch), loop_run("compiled", log, monkeypatch)
+        assert c == py and not py["raised"]
+        assert len(py["dones"]) == sum(rec[0] == "d" for rec in S.packets(log))
+    assert len(calls) == 2 and len(py["replies"]) == 0 and py["dones"][0].startswith(b"D")
+    assert len(loop_run("python", fuzzy_stream, monkeypatch)["replies"]) > 100
+
+
+def test_the_compiled_loop_writes_the_progress_slot_as_python(fuzzy_stream, monkeypatch, tmp_path):
+    from wire import progress
+    slots = {}
+    for core in ("python", "compiled"):
+        path = tmp_path / core
+        progress.create(path)
+        loop_run(core, fuzzy_stream[:3000], monkeypatch, progress.Progress(path, "locomotion-board"))
+        slots[core] = progress.read(path)["locomotion-board"]
+    assert slots["compiled"] == slots["python"] and slots["python"]["beats"] > 100
+
+
+@pytest.mark.parametrize("fault", ["cut", "close"])
+def test_the_compiled_loop_fails_as_python(fuzzy_stream, monkeypatch, fault):
+    kw = {"cut_at": 40} if fault == "cut" else {"close_at": 40}
+    py = loop_run("python", fuzzy_stream, monkeypatch, **kw)
+    c = loop_run("compiled", fuzzy_stream, monkeypatch, **kw)
+    assert py["raised"] and c == py

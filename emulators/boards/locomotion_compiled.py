@@ -1,8 +1,9 @@
 """The locomotion board compiled: its chips and the host's quantum in C, for speed.
 
-emulators/chips/sched.c (the Scheduler and an event queue), ppi8255.c, hctl1100.c and
-emulators/boards/locomotion.c are one cffi kernel, built by world/ckernel.py into build/ (named by
-a hash of the sources; no numpy). `CompiledLocomotion(board, sched, events, module)` takes a
+emulators/chips/sched.c (the Scheduler and an event queue), ppi8255.c, hctl1100.c,
+emulators/boards/locomotion.c and wire/hosts/locomotion_loop.c (run_locomotion's loop, used by
+the host) are one cffi kernel, built by world/ckernel.py into build/ (named by a hash of the
+sources; no numpy). `CompiledLocomotion(board, sched, events, module)` takes a
 freshly built Python `LocomotionBoard` (the reference: its wiring, its chips' state and their
 pending samples) and from then on runs the board in C: `begin`, `write`, `read`, `serve` (a
 whole packet of bus cycles), `end_quantum`, as LocomotionHost does them. Events come back as the
@@ -23,7 +24,8 @@ from emulators.chips.hctl1100 import Mode, s8
 
 _HERE = Path(__file__).resolve().parent
 SOURCES = (_HERE.parent / "chips" / "sched.c", _HERE.parent / "chips" / "ppi8255.c",
-           _HERE.parent / "chips" / "hctl1100.c", _HERE / "locomotion.c")
+           _HERE.parent / "chips" / "hctl1100.c", _HERE / "locomotion.c",
+           _HERE.parents[1] / "wire" / "hosts" / "locomotion_loop.c")     # run_locomotion's loop
 PREFIX = "_locomotion_core_"
 CHOICES = ("python", "compiled")
 SIDES = ("left", "right")
@@ -306,28 +308,26 @@ class CompiledLocomotion:
     def begin(self, t0: int, payload: bytes, size: int = 16) -> None:
         """LocomotionHost.begin: the counts at t0, t0 + 1 ms, ... (the last record is t1's)."""
         n = len(range(0, len(payload) - size, size))
-        if len(payload) % size and n:
-            raise ValueError(f"a TICK's counts are {len(payload)} bytes, not records of {size}")
         if self.s.n_marks + n > MARKS_MAX:
             raise ValueError(f"more than {MARKS_MAX} encoder marks pending")
         self.lib.loco_begin(self.s, t0, bytes(payload) if type(payload) is not bytes else payload, n)
-        self._drain()
+        self.drain()
 
     def write(self, address: int, value: int, t: int) -> None:
         self.lib.loco_write(self.s, address, value, t)
         if self.s.ev.n:
-            self._drain()
+            self.drain()
         else:
             self.sched.now = self.s.sched.now
 
     def read(self, address: int, t: int) -> int:
         value = self.lib.loco_read(self.s, address, t)
-        self._drain()
+        self.drain()
         return value
 
     def end_quantum(self, t1: int) -> None:
         self.lib.loco_end(self.s, t1)
-        self._drain()
+        self.drain()
 
     def serve(self, pkt: bytes, whole: int, send) -> int | None:
         """`whole` records of `pkt` through the board; each read's answer to `send(bytes)`.
@@ -340,7 +340,7 @@ class CompiledLocomotion:
             r = serve(s, pkt, whole)
             for i in range(s.n_reads):
                 send(bytes((s.reads[i],)))
-            self._drain()
+            self.drain()
             if r != SERVE_PAUSED:
                 return s.pos if r == SERVE_END else None
 
@@ -366,7 +366,7 @@ class CompiledLocomotion:
                 for side, chip in self.hctl.items()}
 
     # ---- events ----------------------------------------------------------------------------------
-    def _drain(self) -> None:
+    def drain(self) -> None:
         """The queued events into the host's sink, each at its own time, in order."""
         ev, sched = self.s.ev, self.sched
         n = ev.n

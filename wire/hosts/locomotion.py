@@ -12,7 +12,7 @@ compiler or cffi the Python board runs and one line on stderr says so.
 from __future__ import annotations
 
 from wire import messages as m
-from wire.channel import Channel
+from wire.channel import Channel, ChannelClosed
 from wire.hosts.board import BoardHost, serve_bus_quantum, ticks
 from wire.progress import NoProgress
 from wire.sched import MS
@@ -227,10 +227,102 @@ class LocomotionHost(BoardHost):
 def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel, progress=NoProgress()) -> None:
     """Per quantum: the world's TICK (encoder counts), the controller's cycles up to its END
     (usually already waiting: the controller runs ahead), then DONE with PWM/SIGN and the
-    controller's status for the world."""
+    controller's status for the world. With the compiled board on sockets: `CompiledLoop`."""
+    if host.c is not None and CompiledLoop.takes(tick, bus):
+        return CompiledLoop(host, tick, bus, progress).run()
     for t0, t1, encoders in ticks(tick, progress):
-        host.begin(t0, encoders)
-        progress.at(t0, "controller END")
-        status = serve_bus_quantum(host, bus)
-        tick.send(m.loco_done(host.done(), status))
-        progress.at(t1)
+        quantum(host, bus, tick, progress, t0, t1, encoders)
+
+
+def quantum(host, bus: Channel, tick: Channel, progress, t0: int, t1: int, encoders: bytes) -> None:
+    host.begin(t0, encoders)
+    progress.at(t0, "controller END")
+    status = serve_bus_quantum(host, bus)
+    tick.send(m.loco_done(host.done(), status))
+    progress.at(t1)
+
+
+class CompiledLoop:
+    """`run_locomotion`'s loop in C (wire/hosts/locomotion_loop.c): the same messages, the same
+    progress slot writes, a Python call only when there is something for Python to do: events
+    to drain, a signal, a world message other than a plain TICK (STOP), an error."""
+
+    RUN_MESSAGE, RUN_EVENTS, RUN_INTR, RUN_CLOSED, RUN_ERROR, RUN_CUT = range(1, 7)
+
+    @staticmethod
+    def takes(tick, bus) -> bool:
+        import socket
+        return all(isinstance(ch, Channel) and ch.sock.type == socket.SOCK_SEQPACKET
+                   for ch in (tick, bus))
+
+    def __init__(self, host: LocomotionHost, tick: Channel, bus: Channel, progress):
+        self.host, self.tick, self.bus, self.progress = host, tick, bus, progress
+        c = host.c
+        self.l = l = c.ffi.new("loop_t *")
+        l.tick_fd, l.bus_fd = tick.fileno(), bus.fileno()
+        chips = host._motor_chips
+        l.motor_chip[0], l.motor_chip[1] = (0 if chips[0] is c.hctl_left else 1,
+                                            0 if chips[1] is c.hctl_left else 1)
+        self._slot = None
+        if getattr(progress, "map", None) is not None:       # a launcher's progress slot
+            self._slot = c.ffi.from_buffer(progress.map)
+            l.slot = c.ffi.cast("char *", self._slot) + progress.offset
+
+    def run(self) -> None:
+        """Till STOP; a signal's handler runs at once (Python's wakeup fd tells the C loop)."""
+        import signal
+        import threading
+        l = self.l
+        l.wake_fd, wake = -1, None
+        if threading.current_thread() is threading.main_thread():
+            import socket
+            wake = socket.socketpair()
+            for sock in wake:
+                sock.setblocking(False)
+            l.wake_fd, old = wake[0].fileno(), signal.set_wakeup_fd(wake[1].fileno(),
+                                                                   warn_on_full_buffer=False)
+        try:
+            self._run()
+        finally:
+            if wake is not None:
+                signal.set_wakeup_fd(old)
+                for sock in wake:
+                    sock.close()
+
+    def _run(self) -> None:
+        c, l, progress = self.host.c, self.l, self.progress
+        while True:
+            self._to_c()
+            r = c.lib.loco_run(c.s, l)
+            self._from_c()
+            c.drain()
+            if r in (self.RUN_EVENTS, self.RUN_INTR):
+                continue                 # drained; a signal's handler ran on the way back
+            if r == self.RUN_MESSAGE:
+                msg = bytes(c.ffi.buffer(l.msg, l.n_msg))
+                if msg[:1] == m.STOP:
+                    return
+                quantum(self.host, self.bus, self.tick, progress, *m.parse_tick(msg))
+                self._from_python()
+                l.phase = 0
+            elif r == self.RUN_CLOSED:
+                raise ChannelClosed(self.tick.name if l.closed_fd == l.tick_fd else self.bus.name)
+            elif r == self.RUN_ERROR:
+                import os
+                raise OSError(l.err, os.strerror(l.err))
+            else:                        # RUN_CUT: the error serve_bus_packet raises
+                pkt = bytes(c.ffi.buffer(l.pkt, l.n_pkt))
+                m.CYCLE.unpack_from(pkt, len(pkt) - len(pkt) % m.CYCLE.size)
+
+    def _to_c(self) -> None:
+        if self._slot is not None:
+            p, l = self.progress, self.l
+            l.progress_t, l.beats = p.t, p.beats
+            self.host.c.ffi.memmove(l.what, p.what[:16].ljust(16, b"\0"), 16)
+
+    def _from_c(self) -> None:
+        if self._slot is not None:
+            p, l = self.progress, self.l
+            p.t, p.beats, p.what = l.progress_t, l.beats, self.host.c.ffi.string(l.what, 16)
+
+    _from_python = _to_c

@@ -286,6 +286,10 @@ def test_without_a_compiler_the_python_board_runs_and_says_so_once(tmp_path, mon
     err = [line for line in capsys.readouterr().err.splitlines() if "locomotion" in line]
     assert len(err) == 1
     assert err[0].startswith("locomotion-board: the locomotion board in Python (the C kernel is unavailable:")
+    from wire.config import ConfigError, from_variables
+    monkeypatch.setenv("LOCO_CORE", "compiled")          # insisting: refused before the run
+    with pytest.raises(ConfigError, match="LOCO_CORE=compiled: .*Error"):
+        from_variables({})
 
 
 def test_a_cut_record_is_refused_as_by_the_python_host(monkeypatch):

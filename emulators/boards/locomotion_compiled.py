@@ -227,6 +227,9 @@ class CompiledLocomotion:
         self.wiring = board.wiring
         self._wire(board)
         self._take(reference_state(board))
+        for chip in board.hctl.values():     # the Python chips are retired: nothing of theirs fires
+            board.sched.cancel(chip._sample_handle)
+            board.sched.cancel(chip._refresh_handle)
         self.hctl_left, self.hctl_right = _HctlView(self, 0), _HctlView(self, 1)
         self.hctl = {"left": self.hctl_left, "right": self.hctl_right}
         self.ppi1, self.ppi2 = _PpiView(self, 0), _PpiView(self, 1)

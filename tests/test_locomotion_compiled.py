@@ -460,3 +460,34 @@ def test_the_compiled_loop_fails_as_python(fuzzy_stream, monkeypatch, fault):
     py = loop_run("python", fuzzy_stream, monkeypatch, **kw)
     c = loop_run("compiled", fuzzy_stream, monkeypatch, **kw)
     assert py["raised"] and c == py
+
+
+def uneven_quanta_stream(seed: int, quanta: int = 300) -> list[tuple]:
+    """Quanta of 1 to 40 ms whose TICKs carry from 1 to 45 counts: marks still pending when the
+    next quantum begins merge with its own (LocomotionHost.begin's sorted place)."""
+    rng, log, counts, t0 = random.Random(seed), [], [0, 0], 0
+    makers = [program, running, ports, listing_read, listing_write]
+    for q in range(quanta):
+        length = rng.choice([1, 2, 5, 5, 12, 40]) * 1_000_000
+        payload = b""
+        for _ in range(rng.choice([1, 2, length // 1_000_000 + 1, length // 1_000_000 + 1, 45])):
+            counts = [c + rng.randint(-50, 50) for c in counts]
+            payload += S.COUNTS.pack(*counts)
+        log.append(("b", t0, payload))
+        t = t0 + rng.randint(0, length // 4)
+        for _ in range(rng.choice([0, 1, 2])):
+            for cycle in rng.choice(makers)(rng):
+                t += rng.randint(1_000, 40_000)
+                if t >= t0 + length:
+                    break
+                log.append(cycle[:-1] + (t,) if cycle[0] == "r" else cycle[:3] + (t,))
+        t0 += length
+        log += [("e", t0), ("d",)]
+    return log
+
+
+@pytest.mark.parametrize("serve", ["calls", "packet"])
+def test_uneven_quanta_and_pending_marks_in_lockstep(monkeypatch, serve):
+    log = uneven_quanta_stream(7)
+    out = lockstep(log, monkeypatch, serve)
+    assert len(set(out["dones"])) > 20

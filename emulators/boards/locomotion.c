@@ -10,7 +10,7 @@
 
 #define NPORTS 6                 /* ppi * 3 + port */
 #define FLOATING_BUS 0xFF
-#define MARKS_MAX 1024
+#define MARKS_MAX 8192         /* a TICK fills at most one 64 KB packet: 4095 counts */
 #define READS_MAX 256
 
 /* CDEF-BEGIN */
@@ -31,10 +31,10 @@ struct loco {
     int64_t host_reads, host_writes;
     /* encoder marks not yet applied, earliest first */
     int32_t n_marks;
-    int64_t mark_t[1024];
-    int64_t mark_seq[1024];
-    int64_t mark_left[1024];
-    int64_t mark_right[1024];
+    int64_t mark_t[8192];
+    int64_t mark_seq[8192];
+    int64_t mark_left[8192];
+    int64_t mark_right[8192];
     /* a packet's read answers, for the wrapper to send */
     int32_t n_reads;
     uint8_t reads[256];

@@ -33,7 +33,7 @@ PORT_KEYS = [(ppi, port) for ppi in ("ppi1", "ppi2") for port in "ABC"]   # C's 
 WIRES = ("hctl_left", "hctl_right", "ppi1", "ppi2", "locomotion")         # C's event sources
 MODES = [m.name for m in sorted(Mode)]
 SERVE_MORE, SERVE_END, SERVE_PAUSED = range(3)
-MARKS_MAX = 1024
+MARKS_MAX = 8192
 _loaded: list = []
 
 

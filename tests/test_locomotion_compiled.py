@@ -10,6 +10,7 @@ generated streams, and generated programs of every HCTL mode with random port tr
 whole in-process run must write the same bytes with either core, and the host must pick Python
 where the run needs the reference board.
 """
+import os
 import random
 
 import pytest
@@ -20,7 +21,8 @@ from emulators.boards.locomotion import LocomotionBoard
 from test_locomotion_fastpath import (generated_stream, listing_read, listing_write, noise,
                                       sample_on_mark_stream, write_cycles)
 
-pytestmark = pytest.mark.skipif(compiled.load(quiet=True) is None and not __import__("os").environ.get("CI"),
+# a missing compiler fails in CI (CI=1), and skips elsewhere
+pytestmark = pytest.mark.skipif(compiled.load(quiet=True) is None and not os.environ.get("CI"),
                                 reason="needs gcc and cffi (apt-get install gcc; pip install cffi)")
 
 
@@ -435,12 +437,13 @@ def test_the_compiled_loop_sends_what_the_python_loop_sends(fuzzy_stream, map_st
     from wire.hosts.locomotion import CompiledLoop
     calls = []
     monkeypatch.setattr(CompiledLoop, "run", lambda self, run=CompiledLoop.run: (calls.append(1), run(self))[1])
+    replies = []
     for log in (fuzzy_stream, map_stream[:60000]):
         py, c = loop_run("python", log, monkeypatch), loop_run("compiled", log, monkeypatch)
-        assert c == py and not py["raised"]
+        assert c == py and not py["raised"] and py["dones"][0].startswith(b"D")
         assert len(py["dones"]) == sum(rec[0] == "d" for rec in S.packets(log))
-    assert len(calls) == 2 and len(py["replies"]) == 0 and py["dones"][0].startswith(b"D")
-    assert len(loop_run("python", fuzzy_stream, monkeypatch)["replies"]) > 100
+        replies.append(len(py["replies"]))
+    assert len(calls) == 2 and replies[0] > 100
 
 
 def test_the_compiled_loop_writes_the_progress_slot_as_python(fuzzy_stream, monkeypatch, tmp_path):

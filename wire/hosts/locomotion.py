@@ -2,11 +2,17 @@
 
 `run_locomotion` alternates with the world every quantum: the world's encoder counts of the
 quantum, then the controller's cycles up to its END, then PWM/SIGN back to the world.
+
+The core is chosen per run at the start (`choose_core`): the compiled board
+(emulators/boards/locomotion_compiled.py, the chips and this host's quantum in C) unless
+LOCO_CORE=python, or the run needs the Python board, the reference, for the whole run: a pin log
+(TRACE=1 VCD=1), or any fault on the board's wires (stuck port bits, unplug). Without a C
+compiler or cffi the Python board runs and one line on stderr says so.
 """
 from __future__ import annotations
 
 from wire import messages as m
-from wire.channel import Channel
+from wire.channel import Channel, ChannelClosed
 from wire.hosts.board import BoardHost, serve_bus_quantum, ticks
 from wire.progress import NoProgress
 from wire.sched import MS
@@ -31,10 +37,26 @@ class LocomotionHost(BoardHost):
         self.board.on_line_fault = self._line_fault_fired
         self._marks: list[tuple[int, int, int, int]] = []  # (t, seq, left, right), latest first
         self._mark_t = NEVER                               # the next mark's time; see `begin`
+        self.core, self.c = self.choose_core(), None
+        if self.core == "compiled":           # the C board takes over the Python one's state
+            from emulators.boards.locomotion_compiled import CompiledLocomotion, load
+            self.c = self.board = CompiledLocomotion(self.board, self.sched, self.events, load())
         # the chips behind motor_outputs()["left"] and ["right"], the world's two motors
         chips = {name: self.board.hctl[side]
                  for side, name in self.board.wiring.motor_names.items()}
         self._motor_chips = chips["left"], chips["right"]
+
+    def choose_core(self) -> str:
+        """"compiled" or "python" for this run: LOCO_CORE (python, compiled; unset: compiled
+        when it can be built), and Python whenever the run needs the reference board."""
+        from emulators.boards import locomotion_compiled
+        if locomotion_compiled.choice() == "python" or self.pins.enabled:
+            return "python"
+        if self.faults.wires("board-locomotion", *self.PORT_WIRES):
+            return "python"
+        if locomotion_compiled.unsupported(self.board) or locomotion_compiled.load() is None:
+            return "python"
+        return "compiled"
 
     def _make_board(self):
         from emulators.boards.locomotion import LocomotionBoard
@@ -69,6 +91,11 @@ class LocomotionHost(BoardHost):
                 self.faults.fired(lf, self.sched.now, before=before, line=after)
 
     def begin(self, t0: int, payload: bytes) -> None:
+        if self.c is not None:
+            return self.c.begin(t0, payload)
+        self._begin(t0, payload)
+
+    def _begin(self, t0: int, payload: bytes) -> None:
         """The world has already stepped this quantum: its counts at t0, t0 + 1 ms, ... reach the
         encoder inputs at those times, so the HCTLs' 4.096 ms samples see the wheels exactly.
 
@@ -108,6 +135,8 @@ class LocomotionHost(BoardHost):
             self.board.set_encoders(*counts)
 
     def cycle_write(self, address: int, value: int, t: int) -> None:
+        if self.c is not None:
+            return self.c.write(address, value, t)
         if t >= self._mark_t:
             self._encoders_to(t)
         self.sched.run_until(t)                 # BoardHost.cycle_write's, without a layer
@@ -115,11 +144,15 @@ class LocomotionHost(BoardHost):
         self.board.io_write(address, value)
 
     def cycle_read(self, address: int, t: int) -> int:
+        if self.c is not None:
+            return self.c.read(address, t)
         if t >= self._mark_t:
             self._encoders_to(t)
         return super().cycle_read(address, t)
 
     def end_quantum(self, t1: int, status=None) -> None:
+        if self.c is not None:
+            return self.c.end_quantum(t1)
         self._encoders_to(t1)
         self.sched.run_until(t1)
 
@@ -127,6 +160,8 @@ class LocomotionHost(BoardHost):
         """`serve_bus_packet(self, bus, pkt)` in one call: the same cycles at the same times, the
         Scheduler run only when its next event is due by a cycle's time (else `now` is set to the
         cycle's time, as `run_until` would leave it); returns the bytes after END, or None."""
+        if self.c is not None:
+            return self._serve_compiled(bus, pkt)
         sched, board = self.sched, self.board
         heap, io_write, io_read = sched.heap, board.io_write, board.io_read
         writers = board.decoded_writers()
@@ -166,6 +201,21 @@ class LocomotionHost(BoardHost):
             m.CYCLE.unpack_from(pkt, whole)       # a cut record: the error serve_bus_packet raises
         return None
 
+    def _serve_compiled(self, bus: Channel, pkt: bytes) -> bytes | None:
+        size = m.CYCLE.size
+        whole = len(pkt) // size
+        end = self.c.serve(pkt, whole, bus.send)
+        if end is not None:
+            return pkt[end * size:]
+        if whole * size != len(pkt):
+            m.CYCLE.unpack_from(pkt, whole * size)   # a cut record: the error serve_bus_packet raises
+        return None
+
+    def stats(self) -> dict:
+        if self.c is not None:
+            self.reads, self.writes = self.c.host_counts()
+        return super().stats()
+
     def done(self) -> bytes:
         """PWM/SIGN for the world; an unplugged board drives nothing (counted by the bus master)."""
         left, right = self._motor_chips
@@ -200,10 +250,102 @@ class LocomotionHost(BoardHost):
 def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel, progress=NoProgress()) -> None:
     """Per quantum: the world's TICK (encoder counts), the controller's cycles up to its END
     (usually already waiting: the controller runs ahead), then DONE with PWM/SIGN and the
-    controller's status for the world."""
+    controller's status for the world. With the compiled board on sockets: `CompiledLoop`."""
+    if host.c is not None and CompiledLoop.takes(tick, bus):
+        return CompiledLoop(host, tick, bus, progress).run()
     for t0, t1, encoders in ticks(tick, progress):
-        host.begin(t0, encoders)
-        progress.at(t0, "controller END")
-        status = serve_bus_quantum(host, bus)
-        tick.send(m.loco_done(host.done(), status))
-        progress.at(t1)
+        quantum(host, bus, tick, progress, t0, t1, encoders)
+
+
+def quantum(host, bus: Channel, tick: Channel, progress, t0: int, t1: int, encoders: bytes) -> None:
+    host.begin(t0, encoders)
+    progress.at(t0, "controller END")
+    status = serve_bus_quantum(host, bus)
+    tick.send(m.loco_done(host.done(), status))
+    progress.at(t1)
+
+
+class CompiledLoop:
+    """`run_locomotion`'s loop in C (wire/hosts/locomotion_loop.c): the same messages, the same
+    progress slot writes, a Python call only when there is something for Python to do: events
+    to drain, a signal, a world message other than a plain TICK (STOP), an error."""
+
+    RUN_MESSAGE, RUN_EVENTS, RUN_INTR, RUN_CLOSED, RUN_ERROR, RUN_CUT = range(1, 7)
+
+    @staticmethod
+    def takes(tick, bus) -> bool:
+        import socket
+        return all(isinstance(ch, Channel) and ch.sock.type == socket.SOCK_SEQPACKET
+                   for ch in (tick, bus))
+
+    def __init__(self, host: LocomotionHost, tick: Channel, bus: Channel, progress):
+        self.host, self.tick, self.bus, self.progress = host, tick, bus, progress
+        c = host.c
+        self.l = l = c.ffi.new("loop_t *")
+        l.tick_fd, l.bus_fd = tick.fileno(), bus.fileno()
+        chips = host._motor_chips
+        l.motor_chip[0], l.motor_chip[1] = (0 if chips[0] is c.hctl_left else 1,
+                                            0 if chips[1] is c.hctl_left else 1)
+        self._slot = None
+        if getattr(progress, "map", None) is not None:       # a launcher's progress slot
+            self._slot = c.ffi.from_buffer(progress.map)
+            l.slot = c.ffi.cast("char *", self._slot) + progress.offset
+
+    def run(self) -> None:
+        """Till STOP; a signal's handler runs at once (Python's wakeup fd tells the C loop)."""
+        import signal
+        import threading
+        l = self.l
+        l.wake_fd, wake = -1, None
+        if threading.current_thread() is threading.main_thread():
+            import socket
+            wake = socket.socketpair()
+            for sock in wake:
+                sock.setblocking(False)
+            l.wake_fd, old = wake[0].fileno(), signal.set_wakeup_fd(wake[1].fileno(),
+                                                                   warn_on_full_buffer=False)
+        try:
+            self._run()
+        finally:
+            if wake is not None:
+                signal.set_wakeup_fd(old)
+                for sock in wake:
+                    sock.close()
+
+    def _run(self) -> None:
+        c, l, progress = self.host.c, self.l, self.progress
+        while True:
+            self._to_c()
+            r = c.lib.loco_run(c.s, l)
+            self._from_c()
+            c.drain()
+            if r in (self.RUN_EVENTS, self.RUN_INTR):
+                continue                 # drained; a signal's handler ran on the way back
+            if r == self.RUN_MESSAGE:
+                msg = bytes(c.ffi.buffer(l.msg, l.n_msg))
+                if msg[:1] == m.STOP:
+                    return
+                quantum(self.host, self.bus, self.tick, progress, *m.parse_tick(msg))
+                self._from_python()
+                l.phase = 0
+            elif r == self.RUN_CLOSED:
+                raise ChannelClosed(self.tick.name if l.closed_fd == l.tick_fd else self.bus.name)
+            elif r == self.RUN_ERROR:
+                import os
+                raise OSError(l.err, os.strerror(l.err))
+            else:                        # RUN_CUT: the error serve_bus_packet raises
+                pkt = bytes(c.ffi.buffer(l.pkt, l.n_pkt))
+                m.CYCLE.unpack_from(pkt, len(pkt) - len(pkt) % m.CYCLE.size)
+
+    def _to_c(self) -> None:
+        if self._slot is not None:
+            p, l = self.progress, self.l
+            l.progress_t, l.beats = p.t, p.beats
+            self.host.c.ffi.memmove(l.what, p.what[:16].ljust(16, b"\0"), 16)
+
+    def _from_c(self) -> None:
+        if self._slot is not None:
+            p, l = self.progress, self.l
+            p.t, p.beats, p.what = l.progress_t, l.beats, self.host.c.ffi.string(l.what, 16)
+
+    _from_python = _to_c

@@ -226,6 +226,9 @@ class LocomotionHost(BoardHost):
     def cycle_write_burst(self, cycles: list[tuple[int, int, int]]) -> None:
         """`cycle_write` for each (address, value, t), in one call (the bus master's burst, when
         the board is in the same process: wire/inproc.py): `serve_packet`'s write path."""
+        if self.c is not None:
+            self.c.serve(m.pack_writes(cycles), len(cycles), None)   # writes only: nothing to send
+            return
         sched, board = self.sched, self.board
         heap, io_write, writers = sched.heap, board.io_write, board.decoded_writers()
         decoded = 0

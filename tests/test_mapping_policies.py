@@ -18,6 +18,11 @@ taken for a concave corner.
 concave_front (controller/behaviours/detect_concave_corner.py): following a right edge the listing
 watches the forward sensor away from the wall (distance[8]); "mirrored" watches distance[0]
 (tests/box_end_room.toml: a box's side face met end on, which distance[8] looks past).
+
+convex_pivot (controller/behaviours/convex_parallel.py): after the convex pivot the listing goes
+on along the new face at whatever heading and distance the blind 90 deg left it;
+"parallel" measures the heading error from the side sonar against the odometer and ends the
+manoeuvre parallel, 19 in off (tests/deep_box_room.toml: room 108's 1.1 m deep box).
 """
 from __future__ import annotations
 
@@ -168,3 +173,47 @@ def test_concave_front_mirrored_turns_at_the_box_and_rounds_its_corner():
     assert r["policy"] and r["policy"][0]["d0"] < 14 <= r["policy"][0]["d8"]   # the box, unseen by [8]
     t, x, y, heading = r["end"][:4]
     assert 1.0 < x < 2.3 and y < 2.5 and abs(abs(heading) - 180) < 30   # along the box's front, -x
+
+
+# ---------------------------------------------------------------- convex_pivot, in a small room
+DEEP_ROOM = str(Path(__file__).with_name("deep_box_room.toml"))
+FACE_X = 1.106                        # the box's front face; the robot runs up it, heading +y
+INCH = 0.0254
+
+
+def deep_box_run(extra: dict) -> dict:
+    """Where the robot runs along the box's front face after the first convex corner."""
+    from wire.inproc import run_inprocess
+    s = run_inprocess("edge", DEEP_ROOM, seed=1, until_s=80, extra=extra)
+    ev, tr = s["events"], s["trajectory"]
+    along = [r for r in tr if r[4] == "follow_left_wall" and 2.3 < r[2] < 3.0 and r[1] > FACE_X]
+    return {"landmarks": [e["type"] for e in ev if e["kind"] == "landmark"],
+            "off_in": [(r[1] - FACE_X) / INCH for r in along],
+            "heading": [r[3] for r in along],
+            "policy": [(e, min(tr, key=lambda r: abs(r[0] - e["t"]))) for e in ev
+                       if e["kind"] == "policy" and e["name"] == "convex_pivot"]}
+
+
+def test_as_printed_the_robot_leaves_a_convex_corner_off_line_and_far_out():
+    r = deep_box_run({})
+    assert r["landmarks"] == ["concave", "convex"]          # the box's lower face, its front corner
+    assert len(r["off_in"]) > 30 and r["policy"] == []
+    assert min(r["off_in"]) > 25                            # recorded 26.1-27.7 in off the face
+    assert max(r["heading"]) < 86                           # 5.4 deg away from it (84.6 deg)
+
+
+def test_convex_pivot_parallel_measures_the_error_and_runs_parallel_at_19_in():
+    r = deep_box_run({"convex_pivot": "parallel"})
+    assert r["landmarks"] == ["concave", "convex"]
+    (event, row), = r["policy"]
+    assert abs(event["heading_off_deg"] - (90 - row[3])) < 1.0   # measured 5.8, true 5.35 deg
+    assert event["side_in"] > 16 and event["approach_deg"] == 30.0
+    assert len(r["off_in"]) > 30
+    assert 17.5 < min(r["off_in"]) and max(r["off_in"]) < 21   # recorded 19.2-19.3 in
+    assert all(abs(h - 90) < 1.5 for h in r["heading"])        # recorded 90.3 deg
+
+
+def test_convex_pivot_is_a_param_a_user_can_set():
+    assert policy_params("PARAMS", "convex_pivot=parallel") == {"convex_pivot": "parallel"}
+    with pytest.raises(ConfigError, match="convex_pivot"):
+        policy_params("PARAMS", "convex_pivot=aligned")

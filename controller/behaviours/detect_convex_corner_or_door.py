@@ -55,9 +55,16 @@ loop into the wall behind).
 Why not the default: 4.4.3 says "travel straight ahead for a certain predefined distance" and
 gives it no exit; a wall ahead within the manoeuvre is not in the text (the thesis's Fig. 81
 room leaves 56 in past its convex corner).
+
+Policy params["convex_pivot"] (issue 13; default "listing"): after the convex pivot and the
+drive on to the new edge, "parallel" measures the heading error from the side sonar against the
+odometer and turns the robot parallel to the new wall at the following distance (side reading
+13 in); "listing" as printed (the blind 90 deg and on). Evidence, method and why it is not the
+default: controller/behaviours/convex_parallel.py.
 """
 from __future__ import annotations
 
+from controller.behaviours import convex_parallel
 from controller.kernel import OSTimeDlyHMSM
 from controller.motion import Clear_Motor_Flag_Registers, Read_Actual_Position, Reset_Motor_Counters
 from controller.ports import LEFT, convex, door, forward, reverse
@@ -120,6 +127,11 @@ def _reverse_ms(driven: int) -> int:
     return 10 * max(0, REVERSE_PASSES - (DRIVE_ON_PASSES - driven))
 
 
+def _parallel(bb) -> bool:
+    """The convex_pivot policy is "parallel" (module docstring; controller/behaviours/convex_parallel.py)."""
+    return bb.params.get("convex_pivot", "listing") == "parallel"
+
+
 def _turn_speeds(left_edge: bool) -> tuple[int, int]:
     return (0, 4) if left_edge else (4, 0)
 
@@ -149,6 +161,8 @@ def _handle(bb, side: int, left_edge: bool) -> bool:
         _until_edge(bb, side)
         Clear_Motor_Flag_Registers()
         Reset_Motor_Counters()
+        if _parallel(bb):
+            convex_parallel.align(bb, side, left_edge)
         return True
 
     if _navigating_next(bb, door):
@@ -185,7 +199,9 @@ def _handle(bb, side: int, left_edge: bool) -> bool:
         _pivot(bb)
         _drive(bb, 3, forward, 3, forward)
         _until_edge(bb, side)
+        aligned = _parallel(bb)
     else:
+        aligned = False
         bb.door_detected = 1
         bb.emit("landmark", type="door", stage="detected")
         while (bb.distance[side] < 20) if left_edge else (bb.distance[side] <= 20):
@@ -195,6 +211,8 @@ def _handle(bb, side: int, left_edge: bool) -> bool:
         _until_edge(bb, side)
     Clear_Motor_Flag_Registers()
     Reset_Motor_Counters()
+    if aligned:
+        convex_parallel.align(bb, side, left_edge)
     return False
 
 

@@ -217,3 +217,43 @@ def test_convex_pivot_is_a_param_a_user_can_set():
     assert policy_params("PARAMS", "convex_pivot=parallel") == {"convex_pivot": "parallel"}
     with pytest.raises(ConfigError, match="convex_pivot"):
         policy_params("PARAMS", "convex_pivot=aligned")
+
+
+# ---------------------------------------------------------------- closure, on Mapping itself
+# One lap of a room with two similar places (types, distances to the previous landmark): the pair
+# (concave 100, concave 125) after the 300 in wall matches the stored (concave 100, concave 120)
+# at nodes 2-3 within the 25 % before the lap is done. Node 0 runs from the start pose.
+LAP = [("convex", 50), ("concave", 100), ("concave", 120), ("convex", 80), ("concave", 90),
+       ("concave", 300), ("concave", 100), ("concave", 125), ("concave", 200)]
+
+
+def closure_map(monkeypatch, closure: str | None) -> dict:
+    from controller.behaviours import mapping
+    from controller.blackboard import TYPE_NAMES, Blackboard
+    monkeypatch.setattr(mapping, "Clear_Motor_Flag_Registers", lambda: None)   # no chips here
+    monkeypatch.setattr(mapping, "Reset_Motor_Counters", lambda: None)
+    bb = Blackboard()
+    bb.params = {"closure": closure} if closure else {}
+    for k, (kind, dist) in enumerate([("concave", 30)] + LAP * 3):
+        monkeypatch.setattr(mapping, "landmark_distance", lambda bb, d=dist: d)
+        bb.concave_corner, bb.convex_corner = int(kind == "concave"), int(kind == "convex")
+        if mapping.add_node(bb):
+            nodes = [bb.node[i] for i in range(bb.num_nodes)]
+            return {"at": k, "types": [TYPE_NAMES[n.type] for n in nodes],
+                    "policy": [e for e in bb.events if e["kind"] == "policy"]}
+    raise AssertionError("the map never closed")
+
+
+def test_as_printed_two_similar_places_close_the_map_before_the_lap(monkeypatch):
+    m = closure_map(monkeypatch, None)
+    assert m["at"] == 8 and len(m["types"]) == 6          # 6 nodes for a room of 9 landmarks
+    assert m["policy"] == []
+
+
+@pytest.mark.parametrize("closure,at", [("first", 11), ("three", 12)])
+def test_closure_first_or_three_waits_for_the_lap(monkeypatch, closure, at):
+    m = closure_map(monkeypatch, closure)
+    assert m["at"] == at and len(m["types"]) == len(LAP)   # the room's 9 landmarks, once each
+    types = m["types"][1:] + m["types"][:1]                # node 0 is the lap's last landmark
+    assert types == [t for t, _ in LAP]
+    assert m["policy"][0]["name"] == "closure" and m["policy"][0]["node"] == 8  # the early match

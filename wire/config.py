@@ -214,7 +214,8 @@ def _is_file(path: str) -> bool:
 # acts, with the values it takes: words (the first the default), or a number's (kind, lo, hi).
 # Outside these a policy would crash the controller after the start (an unknown rule set) or make
 # a robot that never moves (acceleration 0), so they are refused before anything starts.
-_WORDS = {"concave_front": ("listing", "mirrored"),         # detect_concave_corner.py
+_WORDS = {"closure": ("listing", "first", "three"),                  # mapping.py
+          "concave_front": ("listing", "mirrored"),         # detect_concave_corner.py
           "convex_pivot": ("listing", "parallel"),              # convex_parallel.py
           "convex_turn": ("text", "listing"),                 # detect_convex_corner_or_door.py
           "drive_on_concave": ("listing", "abandon"),         # detect_convex_corner_or_door.py

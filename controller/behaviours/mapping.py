@@ -8,6 +8,24 @@ nodes.txt / location.map, set `stop` and end. Transcribed with the listing's C t
 distances node_distance_to_previous[] are `int` (16-bit), node distances unsigned long.
 Inactive while map_exists (a map was loaded by Navigate).
 Host hooks: a {"kind": "node"} event per node added; bb.mission_result when the map closes.
+
+Policy params["closure"] (issue 13; default "listing"): the listing closes the map when the last
+two landmarks (types, distances within +-25 %) match ANY two consecutive stored nodes, and then
+keeps nodes 0..n-3 whatever the index matched, which is the true cycle only when the match is at
+nodes 1-2 (node 0's distance runs from the start pose). In a room with several similar corners
+(a staircase of 45-55 in legs, two concave corners 110-130 in apart twice) two landmarks match a
+pair of another place before the lap is done, and the map closes short (measured on the generated
+rooms, README *Mapping other rooms*: 106 start 0 matched nodes 5-6, one landmark early).
+  "listing" as printed.
+  "first": the printed two-landmark test, but against nodes 1-2 only, the one place where the
+      printed bookkeeping (keep 0..n-3) is the cycle: a match elsewhere would make a wrong map.
+  "three": the local map is the last THREE landmarks, matched against three consecutive stored
+      nodes; on a match the map keeps nodes 0..n-4 (node n-3 is node 0 again), node 0 takes
+      node n-3's distance to its previous. A {"kind": "policy"} event marks each closure the
+      printed test would have made and the policy did not.
+Why not the default: 4.4.5 says only "it is continuously comparing detected landmarks with
+landmarks previously detected. If a match is found, the robot can stop"; how many landmarks
+make a match is the listing's, and the listing says two.
 """
 from __future__ import annotations
 
@@ -47,19 +65,54 @@ def landmark_type(bb) -> int:
     return door
 
 
-def _closes(bb) -> bool:
-    """The listing's loop looking for the local map among the stored nodes."""
+def _closes(bb, dry: bool = False, first: bool = False) -> bool:
+    """The listing's loop looking for the local map among the stored nodes (`dry`: only look;
+    `first`: the closure="first" policy, nodes 1-2 only)."""
     node, n = bb.node, bb.num_nodes
-    for index in range(n - 4):
+    for index in (range(1, min(2, n - 4)) if first else range(n - 4)):
         if (bb.node_type[0] == node[index].type and bb.node_type[1] == node[index + 1].type
                 and within(bb.node_distance_to_previous[0], node[index].distance_to_previous)
                 and within(bb.node_distance_to_previous[1], node[index + 1].distance_to_previous)):
+            if dry:
+                return True
             node[0].previous = n - 3
             node[0].distance_to_previous = node[n - 2].distance_to_previous
             node[n - 3].next = 0
             bb.num_nodes -= 2
             return True
     return False
+
+
+def _closes_three(bb, recent: list[tuple[int, int]]) -> bool:
+    """The "closure" policy's test (module docstring): the last three landmarks."""
+    node, n = bb.node, bb.num_nodes
+    if n < 6:
+        return False
+    for index in range(n - 5):
+        if all(recent[j][0] == node[index + j].type and within(recent[j][1], node[index + j].distance_to_previous)
+               for j in range(3)):
+            node[0].previous = n - 4
+            node[0].distance_to_previous = node[n - 3].distance_to_previous
+            node[n - 4].next = 0
+            bb.num_nodes -= 3
+            return True
+    return False
+
+
+def _three(bb, travelled: int) -> bool:
+    """closure="three": keep the last three (type, distance) and test them; True = closed."""
+    recent = getattr(bb, "closure_recent", [])[-2:] + [(bb.node[bb.num_nodes].type, int16(travelled))]
+    bb.closure_recent = recent
+    if len(recent) == 3 and _closes_three(bb, recent):
+        return True
+    if bb.num_nodes >= 4 and bb.count == 2 and _closes(bb, dry=True):
+        _not_closed(bb)
+    return False
+
+
+def _not_closed(bb) -> None:
+    bb.emit("policy", name="closure", value=bb.params["closure"], node=bb.num_nodes,
+            note="the printed two-landmark match would close the map here")
 
 
 def add_node(bb) -> bool:
@@ -82,7 +135,16 @@ def add_node(bb) -> bool:
     bb.count += 1
     bb.emit("node", node=n, type=TYPE_NAMES[node[n].type], distance_to_previous=travelled)
 
-    if bb.num_nodes >= 4 and bb.count == 2 and _closes(bb):
+    closure = bb.params.get("closure", "listing")
+    if closure == "three":
+        if _three(bb, travelled):
+            return True
+    elif closure == "first" and bb.num_nodes >= 4 and bb.count == 2:
+        if _closes(bb, first=True):
+            return True
+        if _closes(bb, dry=True):
+            _not_closed(bb)
+    elif bb.num_nodes >= 4 and bb.count == 2 and _closes(bb):
         return True
     if bb.count == 2:
         bb.node_type[0] = bb.node_type[1]

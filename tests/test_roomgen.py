@@ -135,3 +135,15 @@ def test_the_tools_help_exits_0_and_bad_arguments_are_one_line_exit_2():
                        (("world.roomgen", "x"), "usage:")):
         r = run(*argv)
         assert r.returncode == 2 and "Traceback" not in r.stderr and says in r.stderr, r
+
+
+@pytest.mark.parametrize("seed", range(1, 21))
+def test_the_landmark_boxes_family_gives_every_box_face_a_landmark_wall(seed):
+    # issue 13: the default family's boxes (0.45-0.6 m deep) have faces shorter than any wall
+    # between the thesis's landmarks; "landmark-boxes" keeps every face >= CELL_MIN_M (45 in)
+    spec = roomgen.generate(seed, family="landmark-boxes")
+    for b in spec.boxes:
+        assert b["w"] >= roomgen.CELL_MIN_M and b["h"] >= roomgen.CELL_MIN_M
+    assert min(d for _, d in spec.cycle("ccw")) >= roomgen.CELL_MIN_M / INCH - 0.1 or spec.door
+    short = roomgen.generate(seed)                            # the default family is unchanged
+    assert all(roomgen.BOX_DEPTH_M[0] <= b["h"] <= roomgen.BOX_DEPTH_M[1] for b in short.boxes)

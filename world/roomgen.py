@@ -38,6 +38,14 @@ DOOR_MARGIN_M = 0.9              # wall left on each side of a door or a box
 CLOSET_M = 0.6
 BOX_ALONG_M = (0.9, 1.2)
 BOX_DEPTH_M = (0.45, 0.6)
+# The box sizes of each family (issue 13): "short-boxes" (the default, above) has faces of 18-47 in,
+# shorter than any wall between landmarks in the thesis (Fig. 50's table: 45-96 in) and, at
+# 17.7-23.6 in deep, hardly deeper than the follower's 18 in stand-off plus the 6 in body radius
+# (Fig. 51), so the robot meets a box's side face at its tip; "landmark-boxes" gives every box face
+# at least CELL_MIN_M (45 in), the walls the thesis mapped, and so the wall beside it ("margin",
+# DOOR_MARGIN_M = 35 in in the default). README *Mapping other rooms*.
+FAMILIES = {"short-boxes": {"along": BOX_ALONG_M, "depth": BOX_DEPTH_M, "margin": DOOR_MARGIN_M},
+            "landmark-boxes": {"along": (1.15, 1.3), "depth": (1.15, 1.3), "margin": CELL_MIN_M}}
 BOX_CLEAR_M = 1.2                # free floor in front of a box (a passage for the listing)
 START_CLEAR_M = 0.45
 
@@ -159,17 +167,20 @@ class Spec:
 
 
 # ------------------------------------------------------------------------------- generation
-def generate(seed: int, door: bool | None = None, boxes: int | None = None) -> Spec:
-    """One room of the family; `door`/`boxes` force a feature (None: drawn from the seed)."""
+def generate(seed: int, door: bool | None = None, boxes: int | None = None,
+             family: str = "short-boxes") -> Spec:
+    """One room of the family; `door`/`boxes` force a feature (None: drawn from the seed);
+    `family` names the box sizes (FAMILIES)."""
     rng = np.random.default_rng([13, seed])
+    sizes = FAMILIES[family]
     for _ in range(1000):
-        spec = _try(rng, seed, door, boxes)
+        spec = _try(rng, seed, door, boxes, sizes)
         if spec is not None:
             return spec
     raise RuntimeError(f"roomgen: no room for seed {seed}")
 
 
-def _try(rng, seed, door, boxes) -> Spec | None:
+def _try(rng, seed, door, boxes, sizes=FAMILIES["short-boxes"]) -> Spec | None:
     nc, nr = int(rng.integers(2, 5)), int(rng.integers(2, 4))
     W = rng.uniform(max(ROOM_MIN_M[0], nc * CELL_MIN_M), ROOM_MAX_M[0])
     H = rng.uniform(max(ROOM_MIN_M[1], nr * CELL_MIN_M), ROOM_MAX_M[1])
@@ -194,10 +205,11 @@ def _try(rng, seed, door, boxes) -> Spec | None:
     rng.shuffle(edges)
     for i in edges:
         L = _edge_len(spec, i)
-        if n_boxes and len(spec.boxes) < n_boxes and L >= BOX_ALONG_M[1] + 2 * DOOR_MARGIN_M:
-            w = round(float(rng.uniform(*BOX_ALONG_M)), 3)
-            h = round(float(rng.uniform(*BOX_DEPTH_M)), 3)
-            s = round(float(rng.uniform(DOOR_MARGIN_M, L - DOOR_MARGIN_M - w)), 3)
+        margin = sizes["margin"]
+        if n_boxes and len(spec.boxes) < n_boxes and L >= sizes["along"][1] + 2 * margin:
+            w = round(float(rng.uniform(*sizes["along"])), 3)
+            h = round(float(rng.uniform(*sizes["depth"])), 3)
+            s = round(float(rng.uniform(margin, L - margin - w)), 3)
             box = {"edge": i, "s": s, "w": w, "h": h}
             if _clear_in_front(spec, box):
                 spec.boxes.append(box)

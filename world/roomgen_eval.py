@@ -111,10 +111,10 @@ def _after(nodes: list[dict], truth) -> str:
 
 
 def one_run(args: tuple) -> dict:
-    room_seed, k, start, extra = args
+    room_seed, k, start, extra, *family = args
     import tempfile
     from wire.inproc import run_inprocess
-    spec = roomgen.generate(room_seed)
+    spec = roomgen.generate(room_seed, family=family[0] if family else "short-boxes")
     with tempfile.NamedTemporaryFile("w", suffix=".toml", delete=False) as fh:
         fh.write(spec.toml(start))
     s = run_inprocess("map", fh.name, seed=room_seed * 100 + k, until_s=until_for(spec),
@@ -124,10 +124,10 @@ def one_run(args: tuple) -> dict:
             **classify(spec, s)}
 
 
-def plan(rooms: list[int], starts: int) -> list[tuple]:
+def plan(rooms: list[int], starts: int, family: str = "short-boxes") -> list[tuple]:
     out = []
     for r in rooms:
-        spec = roomgen.generate(r)
+        spec = roomgen.generate(r, family=family)
         for k, pose in enumerate(spec.start_poses(np.random.default_rng([7, r]), starts)):
             out.append((r, k, pose))
     return out
@@ -158,10 +158,12 @@ def main(argv=None) -> int:
     ap.add_argument("--starts", type=int, default=3, help="random start poses per room")
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--set", type=_policy, action="append", default=[], help="a controller policy, key=value")
+    ap.add_argument("--family", choices=sorted(roomgen.FAMILIES), default="short-boxes",
+                    help="the generator's box sizes (world/roomgen.py FAMILIES)")
     ap.add_argument("--json", help="append every run's record here as it ends (JSON lines)")
     a = ap.parse_args(argv)
     extra = dict(a.set)
-    jobs = [(r, k, pose, extra) for r, k, pose in plan(a.rooms, a.starts)]
+    jobs = [(r, k, pose, extra, a.family) for r, k, pose in plan(a.rooms, a.starts, a.family)]
     results = []
     with ProcessPoolExecutor(max_workers=a.jobs) as ex:
         for r in ex.map(one_run, jobs):

@@ -147,3 +147,17 @@ def test_the_landmark_boxes_family_gives_every_box_face_a_landmark_wall(seed):
     assert min(d for _, d in spec.cycle("ccw")) >= roomgen.CELL_MIN_M / INCH - 0.1 or spec.door
     short = roomgen.generate(seed)                            # the default family is unchanged
     assert all(roomgen.BOX_DEPTH_M[0] <= b["h"] <= roomgen.BOX_DEPTH_M[1] for b in short.boxes)
+
+
+def test_a_map_of_one_period_of_a_room_that_repeats_itself_is_named_so():
+    from world.roomgen_eval import repeats
+    half = [("concave", 52.2), ("concave", 49.3), ("convex", 50.4), ("convex", 49.3),
+            ("concave", 54.3), ("concave", 175.4)]
+    other = [("concave", 58.8), ("concave", 48.3), ("convex", 51.0), ("convex", 48.3),
+             ("concave", 47.1), ("concave", 175.4)]                    # room 112, landmark-boxes
+    node = lambda t, d: {"type": t, "distance_to_next": d}
+    got = [node("concave", 60), node("concave", 52), node("convex", 58), node("convex", 54),
+           node("concave", 49), node("concave", 180)]
+    assert repeats(half + other, got)
+    assert not repeats(half + other[:5] + [("convex", 175.4)], got)     # not a period: types
+    assert not repeats(half + other, got[:5])                           # 12 is not a multiple of 5

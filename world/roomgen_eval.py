@@ -77,7 +77,18 @@ def classify(spec: roomgen.Spec, s: dict) -> dict:
     ok, what = matches(truth, s["map"])
     if ok:
         return {**out, "ok": True, "cause": ""}
+    if repeats(truth, s["map"]):
+        what += ", the room repeats itself within 25 %"
     return {**out, "ok": False, "cause": f"closed on a wrong cycle ({what}){_after(nodes, truth)}"}
+
+
+def repeats(truth: list[tuple[str, float]], nodes: list[dict]) -> bool:
+    """The map is one period of a room that repeats itself in the listing's terms (types exact,
+    distances within TOLERANCE): perceptual aliasing (4.4.5), which no two-landmark match sees."""
+    p, n = len(nodes), len(truth)
+    if not 0 < p < n or n % p:
+        return False
+    return matches(truth, nodes * (n // p))[0]              # matches() tries every rotation
 
 
 def _stalled(events: list[dict], before: float | None) -> str:

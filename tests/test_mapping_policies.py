@@ -18,6 +18,11 @@ taken for a concave corner.
 concave_front (controller/behaviours/detect_concave_corner.py): following a right edge the listing
 watches the forward sensor away from the wall (distance[8]); "mirrored" watches distance[0]
 (tests/box_end_room.toml: a box's side face met end on, which distance[8] looks past).
+
+convex_pivot (controller/behaviours/convex_parallel.py): after the convex pivot the listing goes
+on along the new face at whatever heading and distance the blind 90 deg left it;
+"parallel" measures the heading error from the side sonar against the odometer and ends the
+manoeuvre parallel, 19 in off (tests/deep_box_room.toml: room 108's 1.1 m deep box).
 """
 from __future__ import annotations
 
@@ -168,3 +173,87 @@ def test_concave_front_mirrored_turns_at_the_box_and_rounds_its_corner():
     assert r["policy"] and r["policy"][0]["d0"] < 14 <= r["policy"][0]["d8"]   # the box, unseen by [8]
     t, x, y, heading = r["end"][:4]
     assert 1.0 < x < 2.3 and y < 2.5 and abs(abs(heading) - 180) < 30   # along the box's front, -x
+
+
+# ---------------------------------------------------------------- convex_pivot, in a small room
+DEEP_ROOM = str(Path(__file__).with_name("deep_box_room.toml"))
+FACE_X = 1.106                        # the box's front face; the robot runs up it, heading +y
+INCH = 0.0254
+
+
+def deep_box_run(extra: dict) -> dict:
+    """Where the robot runs along the box's front face after the first convex corner."""
+    from wire.inproc import run_inprocess
+    s = run_inprocess("edge", DEEP_ROOM, seed=1, until_s=80, extra=extra)
+    ev, tr = s["events"], s["trajectory"]
+    along = [r for r in tr if r[4] == "follow_left_wall" and 2.3 < r[2] < 3.0 and r[1] > FACE_X]
+    return {"landmarks": [e["type"] for e in ev if e["kind"] == "landmark"],
+            "off_in": [(r[1] - FACE_X) / INCH for r in along],
+            "heading": [r[3] for r in along],
+            "policy": [(e, min(tr, key=lambda r: abs(r[0] - e["t"]))) for e in ev
+                       if e["kind"] == "policy" and e["name"] == "convex_pivot"]}
+
+
+def test_as_printed_the_robot_leaves_a_convex_corner_off_line_and_far_out():
+    r = deep_box_run({})
+    assert r["landmarks"] == ["concave", "convex"]          # the box's lower face, its front corner
+    assert len(r["off_in"]) > 30 and r["policy"] == []
+    assert min(r["off_in"]) > 25                            # recorded 26.1-27.7 in off the face
+    assert max(r["heading"]) < 86                           # 5.4 deg away from it (84.6 deg)
+
+
+def test_convex_pivot_parallel_measures_the_error_and_runs_parallel_at_19_in():
+    r = deep_box_run({"convex_pivot": "parallel"})
+    assert r["landmarks"] == ["concave", "convex"]
+    (event, row), = r["policy"]
+    assert abs(event["heading_off_deg"] - (90 - row[3])) < 1.0   # measured 5.8, true 5.35 deg
+    assert event["side_in"] > 16 and event["approach_deg"] == 30.0
+    assert len(r["off_in"]) > 30
+    assert 17.5 < min(r["off_in"]) and max(r["off_in"]) < 21   # recorded 19.2-19.3 in
+    assert all(abs(h - 90) < 1.5 for h in r["heading"])        # recorded 90.3 deg
+
+
+def test_convex_pivot_is_a_param_a_user_can_set():
+    assert policy_params("PARAMS", "convex_pivot=parallel") == {"convex_pivot": "parallel"}
+    with pytest.raises(ConfigError, match="convex_pivot"):
+        policy_params("PARAMS", "convex_pivot=aligned")
+
+
+# ---------------------------------------------------------------- closure, on Mapping itself
+# One lap of a room with two similar places (types, distances to the previous landmark): the pair
+# (concave 100, concave 125) after the 300 in wall matches the stored (concave 100, concave 120)
+# at nodes 2-3 within the 25 % before the lap is done. Node 0 runs from the start pose.
+LAP = [("convex", 50), ("concave", 100), ("concave", 120), ("convex", 80), ("concave", 90),
+       ("concave", 300), ("concave", 100), ("concave", 125), ("concave", 200)]
+
+
+def closure_map(monkeypatch, closure: str | None) -> dict:
+    from controller.behaviours import mapping
+    from controller.blackboard import TYPE_NAMES, Blackboard
+    monkeypatch.setattr(mapping, "Clear_Motor_Flag_Registers", lambda: None)   # no chips here
+    monkeypatch.setattr(mapping, "Reset_Motor_Counters", lambda: None)
+    bb = Blackboard()
+    bb.params = {"closure": closure} if closure else {}
+    for k, (kind, dist) in enumerate([("concave", 30)] + LAP * 3):
+        monkeypatch.setattr(mapping, "landmark_distance", lambda bb, d=dist: d)
+        bb.concave_corner, bb.convex_corner = int(kind == "concave"), int(kind == "convex")
+        if mapping.add_node(bb):
+            nodes = [bb.node[i] for i in range(bb.num_nodes)]
+            return {"at": k, "types": [TYPE_NAMES[n.type] for n in nodes],
+                    "policy": [e for e in bb.events if e["kind"] == "policy"]}
+    raise AssertionError("the map never closed")
+
+
+def test_as_printed_two_similar_places_close_the_map_before_the_lap(monkeypatch):
+    m = closure_map(monkeypatch, None)
+    assert m["at"] == 8 and len(m["types"]) == 6          # 6 nodes for a room of 9 landmarks
+    assert m["policy"] == []
+
+
+@pytest.mark.parametrize("closure,at", [("first", 11), ("three", 12)])
+def test_closure_first_or_three_waits_for_the_lap(monkeypatch, closure, at):
+    m = closure_map(monkeypatch, closure)
+    assert m["at"] == at and len(m["types"]) == len(LAP)   # the room's 9 landmarks, once each
+    types = m["types"][1:] + m["types"][:1]                # node 0 is the lap's last landmark
+    assert types == [t for t, _ in LAP]
+    assert m["policy"][0]["name"] == "closure" and m["policy"][0]["node"] == 8  # the early match

@@ -6,6 +6,8 @@ Lockstep channel (world <-> each board process), one packet each:
   STOP  b"X" <q t_ns> reason(utf-8)           world -> every process: end of run after the quantum
                                               ending at t_ns (the controller drops what it made later)
   PING  b"P" indices(bytes)                   sonar-board -> world: a firing group's INIT rose
+  PINGQ b"Q" <q t1_ns> indices(bytes)         sonar-board -> world: the same, in the quantum ending
+                                              t1 (answered at the world as it was at t1)
   ECHO  b"E" json([[delay_ns, ...] x3])       world -> sonar-board: what each receiver hears
   L     b"L" <q t_ns>                         light-board -> world: LDR volts at the end of the
                                               quantum holding t (answer: LDR)
@@ -14,6 +16,9 @@ status of the same quantum (JSON {"behaviour": ..., "result": [outcome, reason]}
 sonar DONE = NEXT. The controller gets no TICK: it runs its quanta on its own.
 Sonar frames channel (sonar-board -> controller), after each quantum the board ran:
   FRAMES b"F" <q t1_ns> NEXT FRAME...         the quantum's frames (the bytes travel on the pty)
+  or, for a range of quanta the world granted (wire/hosts/sonar.py `run_sonar`):
+  SPAN  b"G" <q to_ns> NEXT QFRAME...         every frame of the quanta ending at or before to_ns
+                                              not sent yet, each tagged with its quantum's end
 Bus channel (controller <-> a board), packets of 12-byte cycle records <B kind><B value><H addr><q t_ns>:
   kind W = posted write, R = read (last record of its packet; the board answers one byte),
   E = end of quantum (last record of its packet; the board runs to t; the rest of the packet is
@@ -37,6 +42,9 @@ MOTORS = struct.Struct("<BBBB")     # left duty, left SIGN, right duty, right SI
 NEXT = struct.Struct("<q")          # a host's next event time (ns), -1 for none
 LDR_QUERY = b"L"                    # light-board -> world: LDR volts (answered with LDR)
 FRAMES = b"F"                       # sonar-board -> controller: a quantum's frames
+SPAN = b"G"                         # sonar-board -> controller: the frames of quanta up to a time
+PINGQ = b"Q"                        # sonar-board -> world: a PING naming its quantum's end
+QFRAME = struct.Struct("<qqIB")     # a FRAME tagged with its quantum's end: t1, t_start, bit, byte
 _T = struct.Struct("<q")
 
 
@@ -131,3 +139,28 @@ def pack_writes(cycles) -> bytes:
 
 def end_quantum(t1: int, status: bytes = b"") -> bytes:
     return CYCLE.pack(CYCLE_END, 0, 0, t1) + status
+
+
+def ping_at(t1: int, indices) -> bytes:
+    return PINGQ + _T.pack(t1) + bytes(indices)
+
+
+def parse_ping_at(msg: bytes) -> tuple[int, list[int]]:
+    """(the end of the ping's quantum, the fired transducers) of a PINGQ."""
+    return _T.unpack_from(msg, 1)[0], list(msg[1 + _T.size:])
+
+
+def span(to_ns: int, nxt: int | None, quanta) -> bytes:
+    """SPAN: the frames of `quanta` [(t1, frames), ...], all ending at or before to_ns; nothing
+    comes for a quantum ending after to_ns and at or before the board's next event `nxt`."""
+    recs = [(t1, t, bit, byte) for t1, frames in quanta for t, bit, byte in frames]
+    body = run_of("qqIB", len(recs)).pack(*[x for r in recs for x in r]) if recs else b""
+    return SPAN + _T.pack(to_ns) + NEXT.pack(-1 if nxt is None else nxt) + body
+
+
+def parse_span(msg: bytes) -> tuple[int, int | None, list[tuple[int, int, int, int]]]:
+    """(to_ns, the board's next event or None, [(t1, t_start, bit, byte), ...]) of a SPAN."""
+    to_ns, nxt = _T.unpack_from(msg, 1)[0], NEXT.unpack_from(msg, 1 + _T.size)[0]
+    off = 1 + _T.size + NEXT.size
+    recs = [QFRAME.unpack_from(msg, i) for i in range(off, len(msg), QFRAME.size)]
+    return to_ns, (None if nxt < 0 else nxt), recs

@@ -263,20 +263,26 @@ class World:
         b = self.robot.body
         return b.position.x, b.position.y, math.degrees(b.angle)
 
-    def sensor_poses(self) -> list[tuple[int, float, float, float]]:
-        """(index, x, y, facing rad) of all nine transducers in room coordinates."""
+    def sensor_frame(self) -> tuple[float, float, float]:
+        """The body's (x, y, angle rad) the transducers are mounted on: what a ping reads of
+        the world now (kept by the world process to answer a ping of an earlier quantum)."""
         b = self.robot.body
-        th = b.angle
-        c, s = math.cos(th), math.sin(th)
         x0, y0 = b.position
+        return x0, y0, b.angle
+
+    def sensor_poses(self, frame=None) -> list[tuple[int, float, float, float]]:
+        """(index, x, y, facing rad) of all nine transducers in room coordinates (with the body
+        at `frame`, a `sensor_frame()`, if given)."""
+        x0, y0, th = self.sensor_frame() if frame is None else frame
+        c, s = math.cos(th), math.sin(th)
         return [(i, x0 + mx * c - my * s, y0 + mx * s + my * c, th + ma)
                 for i, (mx, my, ma) in enumerate(self.mounts)]
 
-    def ping(self, transducers: list[int]) -> list[list[int]]:
+    def ping(self, transducers: list[int], frame=None) -> list[list[int]]:
         for i in transducers:
             if not (isinstance(i, int) and 0 <= i <= 8):
                 raise ValueError(f"ping: transducer index must be 0..8, got {i!r}")
-        poses = self.sensor_poses()
+        poses = self.sensor_poses(frame)
         return self.acoustics.echoes([poses[i] for i in transducers])
 
     def ldr_volts(self) -> tuple[float, float]:

@@ -11,9 +11,9 @@ Because it runs ahead, the controller may have run quanta past the one after whi
 ends the run (a `stuck` robot, world/stuck.py). So it holds each quantum's records (`held`):
 its bus cycles and serial.log input wait, and its events, sonar.csv rows, counts, map and mission
 result are marked at each quantum's start, until the world is known to run that quantum (the
-sonar board's FRAMES for the quantum LOOKAHEAD after it: the world ticks the sonar board at most
-that far ahead of one it keeps; or a locomotion-board answer inside it: the world ticks that
-board only for a quantum it keeps). The world's STOP names its last quantum; what the controller made after
+sonar board's frames up to the quantum LOOKAHEAD after it, `SonarFrames`: the world grants the
+sonar board quanta at most that far ahead of one it keeps; or a locomotion-board answer inside
+it: the world ticks that board only for a quantum it keeps). The world's STOP names its last quantum; what the controller made after
 it is dropped (`truncate`), so the five-process traces equal the in-process run's, which never
 runs past it (wire/inproc.py commits each quantum at once).
 """
@@ -373,7 +373,8 @@ def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> list:
     q, limit = cfg.quantum_ns, cfg.limit_ns
     # a posted board is ticked by the world: its answer inside a quantum means the world runs it
     loco = next((b for b in host.bus.targets if getattr(b, "posted", False)), None)
-    t, sonar_next, line = 0, 0, []
+    sonar = SonarFrames(frames, q)
+    t, line = 0, []
     while t < limit:
         t1 = t + q
         progress.at(t, "")
@@ -382,17 +383,40 @@ def _quanta(host: ControllerHost, frames: Channel, cfg, progress) -> list:
         answered = getattr(loco, "answered_ns", None)
         if answered is not None:                 # the board served this quantum: the world runs it
             host.commit((answered // q + 1) * q)
-        line = []
-        if sonar_next is not None and sonar_next < t1:    # the board ran this quantum: its frames
-            progress.waiting("sonar FRAMES")
-            t_frames, sonar_next, line = m.parse_sonar_frames(frames.recv())
-            if t_frames != t1:
-                raise ChannelClosed(f"sonar frames for {t_frames} ns in the quantum ending {t1} ns")
-            host.commit(t_frames - SONAR_LOOKAHEAD * q)   # ticked so far ahead of one kept
+        line = sonar.of(t1, host, progress)
         if status and "result" in status:
             break
         t = t1
     return line
+
+
+class SonarFrames:
+    """The sonar board's frames per quantum, from its SPANs: each covers the board's quanta up
+    to a time and gives its next event, before which no frames come (wire/hosts/sonar.py)."""
+
+    def __init__(self, ch: Channel, q: int):
+        self.ch, self.q = ch, q
+        self.known_to = 0                    # every quantum ending at or before it is known
+        self.next: int | None = 0            # the board's next event (quantum 0 always runs)
+        self.frames: dict[int, list] = {}    # quantum end -> its frames, not taken yet
+
+    def of(self, t1: int, host: ControllerHost, progress) -> list[tuple[int, int, int]]:
+        """The frames of the quantum ending t1 (waiting for the board if it may send some). A
+        SPAN up to T proves the world keeps the quantum ending T - LOOKAHEAD quanta (it grants
+        the board at most that far ahead of one it keeps): those records are committed."""
+        while t1 > self.known_to and self.next is not None and self.next < t1:
+            progress.waiting("sonar FRAMES")
+            msg = self.ch.recv()
+            if msg[:1] != m.SPAN:
+                raise ChannelClosed(f"sonar frames: unexpected message {msg[:1]!r}")
+            to_ns, self.next, recs = m.parse_span(msg)
+            if to_ns < self.known_to:
+                raise ChannelClosed(f"sonar frames up to {to_ns} ns after {self.known_to} ns")
+            self.known_to = to_ns
+            for tq, t, bit, byte in recs:
+                self.frames.setdefault(tq, []).append((t, bit, byte))
+            host.commit(to_ns - SONAR_LOOKAHEAD * self.q)
+        return self.frames.pop(t1, [])
 
 
 def _world_stop(world: Channel, progress) -> tuple[int, str]:

@@ -1,10 +1,11 @@
 """The sonar board process: the App. 3 firmware (the behavioural model, or with SONAR=firmware the
 compiled listing on the AT89C55 core), three Polaroid 6500s and the UART TX.
 
-The world ticks the board only in quanta where it has an event due, up to one quantum ahead of
-its own (wire/hosts/world.py, `SonarTicks`). After each, the board writes the quantum's bytes to
-the sonar line pty (and its monitor), sends their frame times to the controller and its next
-event time to the world. A quantum run beyond the world's last one is dropped from the record.
+The world grants the board ranges of up to GRANT quanta, at most LOOKAHEAD quanta ahead of its
+own (wire/hosts/world.py, `SonarTicks`); the board runs the quanta of a range where it has an
+event due. After each it writes the quantum's bytes to the sonar line pty (and its monitor); the
+frame times go to the controller (SPAN) and the next event time to the world (DONE) at the end
+of the range. A quantum run beyond the world's last one is dropped from the record.
 """
 from __future__ import annotations
 
@@ -21,7 +22,8 @@ from wire.progress import NoProgress
 from wire.sched import Scheduler
 from wire.vcd import PinLog
 
-LOOKAHEAD = 1         # quanta the world ticks this board ahead of its own (wire/hosts/world.py)
+GRANT = 8             # quanta the world grants the board in one TICK (wire/hosts/world.py)
+LOOKAHEAD = 16        # quanta the board may run ahead of the world's kept quanta
 
 
 class SonarHost:
@@ -161,39 +163,92 @@ class WorldStopped(Exception):
         self.t_stop = t_stop
 
 
-def world_ping(tick: Channel):
-    """The board's `ping(indices)`: a PING to the world on the tick channel, answered with the
-    echoes (ECHO), or by the world's STOP if it ends the run before the ping's quantum."""
-    def ping(indices):
-        tick.send(m.PING + bytes(indices))
-        msg = tick.recv()
+class WorldPing:
+    """The board's `ping(indices)` in its own process: a PINGQ naming the quantum being run (the
+    world answers it with the echoes of the world as it was at that quantum's end, ECHO), or the
+    world's STOP if it ends the run before that quantum. `before` is called first: the board
+    sends the controller the frames it holds, since the world may wait for them (through the
+    controller and the locomotion board) before it steps the ping's quantum."""
+
+    def __init__(self, tick: Channel):
+        self.tick = tick
+        self.t1 = 0                    # the end of the quantum being run (set by run_sonar)
+        self.before = None
+        self.pinged = False            # a ping in this quantum (the controller soon needs it)
+
+    def __call__(self, indices):
+        if self.before is not None:
+            self.before()
+        self.pinged = True
+        self.tick.send(m.ping_at(self.t1, indices))
+        msg = self.tick.recv()
         if msg[:1] == m.STOP:
             raise WorldStopped(m.parse_stop(msg)[0])
         return json.loads(msg[1:])
-    return ping
+
+
+def world_ping(tick: Channel) -> WorldPing:
+    return WorldPing(tick)
+
+
+class _Span:
+    """The frames of the board's quanta not yet sent to the controller."""
+
+    def __init__(self, ch: Channel):
+        self.ch, self.quanta, self.sent_to = ch, [], 0
+
+    def send(self, to_ns: int, nxt: int | None) -> None:
+        """Everything up to to_ns; no frames come after it before the board's next event nxt."""
+        self.ch.send(m.span(to_ns, nxt, self.quanta))
+        self.quanta, self.sent_to = [], to_ns
+
+    def flush(self, t0: int) -> None:
+        """Before a PING in the quantum from t0: what the board ran before it, if not sent."""
+        if self.quanta or self.sent_to < t0:
+            self.send(t0, t0)                  # the quantum from t0 is due: wait for it
 
 
 def run_sonar(host: SonarHost, tick: Channel, frames: Channel, progress=NoProgress()) -> None:
-    """Answer each TICK: run the quantum, FRAMES to the controller first (it may be waiting for
-    them), then DONE with the next event time to the world, until the world says STOP."""
+    """Answer each TICK [a, b): run, in order, every quantum of the range in which the board has
+    an event due (exactly the quanta the in-process run ticks it in), then send the controller
+    the range's frames (SPAN) and the world DONE with the next event time, until the world says
+    STOP. Frames also go out before each PING and after a quantum that pinged, so the
+    controller, which needs each quantum's frames before its next one, never waits for the rest
+    of a range (README, *Synchronisation*)."""
+    q = host.cfg.quantum_ns
+    link = host._ping if isinstance(host._ping, WorldPing) else None
+    out = _Span(frames)
+    nxt: int | None = 0                        # the board's next event; quantum 0 always runs
+    if link is not None:
+        link.before = lambda: out.flush(link.t1 - q)
     while True:
         progress.waiting("world TICK")
         msg = tick.recv()
         if msg[:1] == m.STOP:
             host.drop_after(m.parse_stop(msg)[0])
             return
-        t0, t1, _ = m.parse_tick(msg)
-        host.mark(t0)
-        progress.at(t0, "running")
-        try:
-            host.run(t0, t1)
-        except WorldStopped as stop:
-            host.drop_after(stop.t_stop)
-            return
-        done = host.done()
-        frames.send(m.sonar_frames(t1, done))
-        tick.send(m.DONE + done[:m.NEXT.size])
-        progress.at(t1)
+        a, b, _ = m.parse_tick(msg)
+        for t0 in range(a, b, q):
+            t1 = t0 + q
+            if nxt is None or nxt >= t1:
+                continue                       # nothing due: the in-process run skips it too
+            host.mark(t0)
+            progress.at(t0, "running")
+            if link is not None:
+                link.t1, link.pinged = t1, False
+            try:
+                host.run(t0, t1)
+            except WorldStopped as stop:
+                host.drop_after(stop.t_stop)
+                return
+            done = host.done()
+            nxt, quantum_frames = m.split_sonar_done(done)
+            out.quanta.append((t1, quantum_frames))
+            if link is not None and link.pinged and t1 < b:
+                out.send(t1, nxt)
+        out.send(b, nxt)
+        tick.send(m.DONE + m.NEXT.pack(-1 if nxt is None else nxt))
+        progress.at(b)
 
 
 class SonarLine:

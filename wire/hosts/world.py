@@ -10,19 +10,21 @@ from __future__ import annotations
 import json
 import select
 import time
+from collections import deque
 from pathlib import Path
 
 from wire import messages as m
 from wire.channel import Channel, ChannelClosed
 from wire.events import EventSink
 from wire.faults import FaultSet
-from wire.hosts.sonar import LOOKAHEAD
+from wire.hosts.sonar import GRANT, LOOKAHEAD
 from wire.progress import NoProgress
 from wire.sched import MS, S
 
 TRAJECTORY_PERIOD_NS = 100 * MS
 STUCK_ENDS = ("map", "navigate")   # missions a stuck robot ends (the others report it only)
 ENCODER_STEP_NS = MS           # the encoders reach the HCTLs at this resolution
+HISTORY = 64                   # quanta whose ping state the world keeps (the sonar board's lag)
 
 
 class Clock:
@@ -51,6 +53,9 @@ class WorldHost:
         self.trajectory: list[tuple] = []
         self.pings = 0
         self.sonar_next: int | None = 0     # the sonar board's next event; it is ticked only then
+        # [t1, body frame, events count] after each of the last quanta: what a ping of that
+        # quantum reads, and where its events go (five processes: the board may lag the world)
+        self.history: deque = deque(maxlen=HISTORY)
         self._counts = [self.world.encoder_counts()]
         self._sample(0)
         from world.stuck import StuckWatch
@@ -140,6 +145,44 @@ class WorldHost:
         echoes = self.world.ping(list(indices))
         live = self.faults.on("sonar-echo", self.clock.now)
         return self._echo_faults(live, indices, echoes) if live else echoes
+
+    def keep(self, t1: int) -> None:
+        """After stepping the quantum ending t1: what a ping of it would read (`ping_at`)."""
+        self.history.append([t1, self.world.sensor_frame(), len(self.events.events)])
+
+    def kept_since(self) -> int:
+        """The end of the earliest quantum `ping_at` can still answer."""
+        return self.history[0][0] if self.history else 0
+
+    def ping_at(self, t1: int, indices: list[int]) -> list[list[int]]:
+        """`ping` as the in-process run makes it at the end of the quantum ending t1, which the
+        world has stepped (it may have stepped later ones since): the body where it was then,
+        the echo faults and their events at t1, the events put after that quantum's own (before
+        those of the next quantum, which the in-process run makes after the ping)."""
+        hist = self.history
+        k = len(hist) - 1 - (hist[-1][0] - t1) // self.cfg.quantum_ns
+        entry = hist[k]
+        if entry[0] != t1:
+            raise RuntimeError(f"world: a ping of the quantum ending {t1} ns, not kept")
+        events = self.events.events
+        n0, now = len(events), self.clock.now
+        self.clock.now = t1
+        try:
+            self.pings += 1
+            echoes = self.world.ping(list(indices), entry[1])
+            live = self.faults.on("sonar-echo", t1)
+            echoes = self._echo_faults(live, indices, echoes) if live else echoes
+        finally:
+            self.clock.now = now
+        n = len(events) - n0
+        if n:
+            if entry[2] != n0:                 # later quanta's events are in: go before them
+                new = events[n0:]
+                del events[n0:]
+                events[entry[2]:entry[2]] = new
+            for i in range(k, len(hist)):
+                hist[i][2] += n
+        return echoes
 
     def _echo_faults(self, live, indices, echoes) -> list[list[int]]:
         """Echo faults, each reading drawn once per fault: what each receiver hears instead."""
@@ -236,10 +279,10 @@ class Pacer:
 def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgress(),
               control=None) -> None:
     """Per quantum: step the physics, hand the locomotion board its encoder counts, then answer
-    pings and LDR queries until the board (and the sonar board, when it runs this quantum)
-    report DONE. The sonar board is ticked up to one quantum ahead (`SonarTicks`). The
-    controller is not ticked: it runs ahead on its own (wire/hosts/controller.py) and its status
-    reaches the world on the locomotion board's DONE.
+    pings and LDR queries until the board reports DONE. The sonar board is granted ranges of
+    quanta ahead (`SonarTicks`) and never waited for, but at the end. The controller is not
+    ticked: it runs ahead on its own (wire/hosts/controller.py) and its status reaches the world
+    on the locomotion board's DONE.
     `control` (wire/control.py, with VIEW or PAUSED) gates each quantum: pause, step, SPEED, live
     faults. The console's progress line is the launcher's (wire/console.py)."""
     limit, q = cfg.limit_ns, cfg.quantum_ns
@@ -257,42 +300,41 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
         pacer.wait(t)
         t1 = t + q
         sonar.tick(t1)
+        sonar.keep_up(t1)
         host.step(t, t1)
+        host.keep(t1)
         loco.send(m.tick(t, t1, host.encoders()))
-        sonar.answer_held(t1)
+        sonar.stepped(t1)
         held = [(tq, ch) for tq, ch in held if not _answer_ldr(host, ch, tq, t1)]
-        pending = {"locomotion-board"}
-        if sonar.running == t1:
-            pending.add("sonar-board")
         progress.waiting("boards' DONE")
-        while pending:
+        waiting = True
+        while waiting:
             ready, _, _ = select.select(list(by_fd), [], [])
             for fd in ready:
                 name, ch = by_fd[fd]
                 msg = ch.recv()
                 kind = msg[:1]
-                if kind == m.PING:
-                    sonar.ping(msg, t1)
+                if name == "sonar-board":
+                    sonar.message(msg, t1)
                 elif kind == m.LDR_QUERY:
                     tq = m.parse_ldr_query(msg)
                     if not _answer_ldr(host, ch, tq, t1):
                         held.append((tq, ch))
                 elif name == "locomotion-board":
-                    pending.discard(name)
+                    waiting = False
                     motors, status = m.parse_loco_done(msg)
                     host.motors_done(motors)
                     status = host.controller_done(status)
                     if status and "result" in status:
                         stop = "mission"
-                else:
-                    if sonar.done(msg, t1):
-                        pending.discard(name)
         if stop == "limit" and host.stuck_stop:
             stop = host.stuck_stop                # the mission's own result of this quantum wins
         t = host.virtual_ns = t1
         progress.at(t, "")
         if stop != "limit":
             break
+    progress.waiting("sonar board")
+    sonar.finish(t)
     host.stop = stop
     host.loop_wall_s = time.monotonic() - pacer.wall0     # first quantum to last (SPEED's check)
     for ch in chans.values():
@@ -303,58 +345,87 @@ def run_world(host: WorldHost, chans: dict[str, Channel], cfg, progress=NoProgre
 
 
 class SonarTicks:
-    """The sonar board's ticks, up to LOOKAHEAD quanta ahead of the world (README,
-    *Synchronisation*).
+    """The sonar board's grants: ranges of up to GRANT quanta, at most LOOKAHEAD quanta ahead of
+    the world's kept quanta (README, *Synchronisation*).
 
     The board needs a quantum only when it has an event due, and the world only to answer its
-    PINGs, which must see the world as it is at the end of the ping's quantum. So the world ticks
-    the board for its next due quantum as soon as that is at most LOOKAHEAD quanta after the
-    world's current one: while the world steps a quantum, the board may already run a later one
-    (its frames reach the controller earlier, so the controller stays off the critical path).
-    A PING of a quantum the world has not stepped is held until it has. The world leaves a
-    quantum only after the board's DONE for it, so every PING is answered in its own quantum, as
-    in process. If the world ends the run first, its STOP names the last quantum and the board
-    drops what it ran beyond it (wire/hosts/sonar.py)."""
+    PINGs, which must see the world as it was at the end of the ping's quantum. So the world
+    grants the board the range [a, a + GRANT) from its next due quantum a once a is at most
+    LOOKAHEAD - GRANT quanta past the world's current one, and reads the board's PINGs and DONE
+    whenever they come. A PING names its quantum: one the world has stepped is answered from
+    the state it kept for it (`WorldHost.ping_at`, the last HISTORY quanta), a later one is held
+    until it has stepped it. The world never waits for the board, except when the board lags
+    it by HISTORY quanta (`keep_up`) and at the end (`finish`): the board must have run up to
+    the world's last quantum, and what it ran beyond it is dropped (wire/hosts/sonar.py)."""
 
     def __init__(self, host: WorldHost, ch: Channel, q: int, limit: int):
         self.host, self.ch, self.q, self.limit = host, ch, q, limit
-        self.running: int | None = None       # end of the quantum the board runs (DONE not in)
-        self.ran_to = 0                       # end of the last quantum it reported DONE for
-        self.held: bytes | None = None        # its PING of a quantum the world has not stepped
+        self.running: int | None = None       # end of the range the board runs (DONE not in)
+        self.ran_to = 0                       # end of the last range it reported DONE for
+        self.low = 0                          # no PING of a quantum ending before this can come
+        self.held: tuple[int, list[int]] | None = None   # its PING of a quantum not stepped yet
+        self.stepped_to = 0                   # end of the last quantum the world stepped
+        self.ticks = 0
 
-    def tick(self, t1: int) -> None:
-        """The world keeps the quantum ending t1: tick the board for its next due quantum if that
-        begins at most LOOKAHEAD - 1 quanta after t1 (the first quantum, at or after the last it
-        ran, whose end is past the board's next event: the quantum the world would tick it in)."""
+    def tick(self, t1: int, end: int | None = None) -> None:
+        """The world keeps the quantum ending t1: grant the board its next range if its next
+        due quantum (the first, at or after the last it ran, whose end is past its next event)
+        begins at most LOOKAHEAD - GRANT quanta after t1. `end`: the run ends there (the
+        world's last quantum): grant up to it, however far behind."""
         nxt = self.host.sonar_next
         if self.running is not None or nxt is None:
             return
         a = max(self.ran_to, nxt // self.q * self.q)
-        if a <= t1 + (LOOKAHEAD - 1) * self.q and a < self.limit:
-            self.ch.send(m.tick(a, a + self.q))
-            self.running = a + self.q
+        stop = self.limit if end is None else end
+        if a >= stop or (end is None and a > t1 + (LOOKAHEAD - GRANT) * self.q):
+            return
+        b = min(a + GRANT * self.q, stop)
+        self.ch.send(m.tick(a, b))
+        self.running, self.low = b, a + self.q
+        self.ticks += 1
 
-    def ping(self, msg: bytes, t1: int) -> None:
-        if self.running == t1:
-            self._answer(msg)
-        else:                                 # a later quantum's: answered once it is stepped
-            self.held = msg
+    def keep_up(self, t1: int) -> None:
+        """Before stepping the quantum ending t1: the world keeps the state of HISTORY quanta
+        for the board's pings; a board lagging further is waited for (bounded memory)."""
+        while self.running is not None and self.low <= t1 - HISTORY * self.q:
+            self.message(self.ch.recv(), t1)
 
-    def answer_held(self, t1: int) -> None:
-        if self.held is not None and self.running == t1:
-            msg, self.held = self.held, None
-            self._answer(msg)
+    def stepped(self, t1: int) -> None:
+        """The world has stepped the quantum ending t1: a PING held for it is answered."""
+        self.stepped_to = t1
+        if self.held is not None and self.held[0] <= t1:
+            (tp, indices), self.held = self.held, None
+            self._answer(tp, indices)
 
-    def _answer(self, msg: bytes) -> None:
-        self.ch.send(m.ECHO + json.dumps(self.host.ping(list(msg[1:]))).encode())
-
-    def done(self, msg: bytes, t1: int) -> bool:
-        """The board's DONE: True if it was for the world's quantum ending t1. The next due
-        quantum may then be ticked at once."""
+    def message(self, msg: bytes, t1: int, end: int | None = None) -> None:
+        """A PING or DONE from the board while the world keeps the quantum ending t1."""
+        if msg[:1] == m.PINGQ:
+            tp, indices = m.parse_ping_at(msg)
+            self.low = tp
+            if tp <= self.stepped_to:
+                self._answer(tp, indices)
+            else:                             # a later quantum's: answered once it is stepped
+                self.held = (tp, indices)
+            return
+        if msg[:1] != m.DONE:
+            raise ChannelClosed(f"sonar board: unexpected message {msg[:1]!r}")
         self.host.sonar_done(msg[1:])
-        this, self.ran_to, self.running = self.running == t1, self.running, None
-        self.tick(t1)
-        return this
+        self.ran_to, self.running = self.running, None
+        self.tick(t1, end)
+
+    def _answer(self, tp: int, indices: list[int]) -> None:
+        self.ch.send(m.ECHO + json.dumps(self.host.ping_at(tp, indices)).encode())
+
+    def finish(self, t_stop: int) -> None:
+        """The run ends after the quantum ending t_stop: let the board run every quantum up to
+        it (answering its pings) before the STOP; it may be inside a later one, waiting for a
+        ping's answer, or have run later ones (it drops them at the STOP)."""
+        while self.held is None:
+            if self.running is None:
+                self.tick(t_stop, end=t_stop)
+                if self.running is None:
+                    return
+            self.message(self.ch.recv(), t_stop, end=t_stop)
 
 
 def _answer_ldr(host: WorldHost, ch: Channel, t_query: int, t1: int) -> bool:

@@ -13,8 +13,9 @@ A live fault is put on a wire the world owns (LIVE_WIRES) and starts at T + 0.5 
 quantum boundary no process has reached: the later of the boundary t the gate stands at and, for
 every other process, the boundary after the quantum its progress slot says it is in (the
 controller runs ahead of the world; a board may be inside a quantum). The world has computed
-nothing at or after t (its last ping was answered at t itself), and only the world reads these
-wires, so the fault acts the same whether it was there from the start or not. The world looks
+nothing at or after t (a ping of a quantum it has stepped, answered later, is answered at that
+quantum's end), and only the world reads these wires, so the fault acts the same whether it
+was there from the start or not. The world looks
 at its faults on whole milliseconds (each encoder millisecond, the motor drive at the quantum's
 start, pings at quantum ends), so half a millisecond lies strictly between two looks, and a fault
 file holding `start = T + 0.0005` gives the same looks the same answers: the run replays exactly

@@ -177,6 +177,38 @@ def test_the_world_answers_a_ping_of_an_earlier_quantum_as_in_process(tmp_path):
     assert late.events.counts == now.events.counts
 
 
+def test_the_world_waits_only_for_a_board_lagging_beyond_its_kept_quanta():
+    """`SonarTicks.keep_up`: the world keeps HISTORY quanta of ping state; before stepping a
+    quantum that would drop one the board may still ping, it reads the board's messages."""
+    from wire.hosts.world import HISTORY, SonarTicks
+
+    class World:                              # the part of WorldHost SonarTicks uses
+        sonar_next, answered = 0, []
+
+        def sonar_done(self, payload):
+            self.sonar_next = m.NEXT.unpack_from(payload)[0]
+
+        def ping_at(self, t1, indices):
+            self.answered.append(t1)
+            return echoes(indices)
+
+    world, board = Channel.pair("tick")
+    world.sock.settimeout(5)                  # a wrong wait fails instead of hanging
+    ticks = SonarTicks(World(), world, Q, limit=10**12)
+    ticks.tick(Q)                             # quantum 0 kept: the board is granted [0, GRANT)
+    assert m.parse_tick(board.recv())[:2] == (0, GRANT * Q)
+    ticks.stepped_to = HISTORY * Q
+    ticks.keep_up(HISTORY * Q)                # the board's first quantum is still kept: no wait
+    board.send(m.ping_at(2 * Q, [0, 4, 8]))
+    ticks.keep_up((HISTORY + 1) * Q)          # it would not be: the board's PING is read first
+    assert World.answered == [2 * Q]          # answered from the kept state...
+    assert m.ECHO == board.recv()[:1]
+    board.send(m.DONE + m.NEXT.pack(40 * Q))
+    ticks.keep_up((HISTORY + 2) * Q)          # ...then its DONE (quantum 2 may not go before)
+    assert ticks.ran_to == GRANT * Q and ticks.running == 48 * Q     # and grants the next range
+    assert m.parse_tick(board.recv())[:2] == (40 * Q, 48 * Q)
+
+
 def test_pin_log_rollback_takes_back_what_was_spilled(tmp_path):
     class Clock:
         now = 0

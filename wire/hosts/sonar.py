@@ -4,8 +4,9 @@ compiled listing on the AT89C55 core), three Polaroid 6500s and the UART TX.
 The world grants the board ranges of up to GRANT quanta, at most LOOKAHEAD quanta ahead of its
 own (wire/hosts/world.py, `SonarTicks`); the board runs the quanta of a range where it has an
 event due. After each it writes the quantum's bytes to the sonar line pty (and its monitor); the
-frame times go to the controller (SPAN) and the next event time to the world (DONE) at the end
-of the range. A quantum run beyond the world's last one is dropped from the record.
+frame times go to the controller (SPAN: at the range's end and around a ping), the next event
+time to the world (DONE, at the range's end). A quantum run beyond the world's last one is
+dropped from the record.
 """
 from __future__ import annotations
 

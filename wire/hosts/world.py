@@ -150,10 +150,6 @@ class WorldHost:
         """After stepping the quantum ending t1: what a ping of it would read (`ping_at`)."""
         self.history.append([t1, self.world.sensor_frame(), len(self.events.events)])
 
-    def kept_since(self) -> int:
-        """The end of the earliest quantum `ping_at` can still answer."""
-        return self.history[0][0] if self.history else 0
-
     def ping_at(self, t1: int, indices: list[int]) -> list[list[int]]:
         """`ping` as the in-process run makes it at the end of the quantum ending t1, which the
         world has stepped (it may have stepped later ones since): the body where it was then,
@@ -365,7 +361,6 @@ class SonarTicks:
         self.low = 0                          # no PING of a quantum ending before this can come
         self.held: tuple[int, list[int]] | None = None   # its PING of a quantum not stepped yet
         self.stepped_to = 0                   # end of the last quantum the world stepped
-        self.ticks = 0
 
     def tick(self, t1: int, end: int | None = None) -> None:
         """The world keeps the quantum ending t1: grant the board its next range if its next
@@ -382,7 +377,6 @@ class SonarTicks:
         b = min(a + GRANT * self.q, stop)
         self.ch.send(m.tick(a, b))
         self.running, self.low = b, a + self.q
-        self.ticks += 1
 
     def keep_up(self, t1: int) -> None:
         """Before stepping the quantum ending t1: the world keeps the state of HISTORY quanta

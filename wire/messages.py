@@ -5,18 +5,17 @@ Lockstep channel (world <-> each board process), one packet each:
   DONE  b"D" payload                          board -> world: quantum finished
   STOP  b"X" <q t_ns> reason(utf-8)           world -> every process: end of run after the quantum
                                               ending at t_ns (the controller drops what it made later)
-  PING  b"P" indices(bytes)                   sonar-board -> world: a firing group's INIT rose
-  PINGQ b"Q" <q t1_ns> indices(bytes)         sonar-board -> world: the same, in the quantum ending
-                                              t1 (answered at the world as it was at t1)
+  PINGQ b"Q" <q t1_ns> indices(bytes)         sonar-board -> world: a firing group's INIT rose in
+                                              the quantum ending t1 (answered at the world as it
+                                              was at t1)
   ECHO  b"E" json([[delay_ns, ...] x3])       world -> sonar-board: what each receiver hears
   L     b"L" <q t_ns>                         light-board -> world: LDR volts at the end of the
                                               quantum holding t (answer: LDR)
 Payloads: locomotion TICK = COUNTS at t0, t0+1 ms, ..., t1; its DONE = MOTORS + the controller's
 status of the same quantum (JSON {"behaviour": ..., "result": [outcome, reason]} or empty);
 sonar DONE = NEXT. The controller gets no TICK: it runs its quanta on its own.
-Sonar frames channel (sonar-board -> controller), after each quantum the board ran:
-  FRAMES b"F" <q t1_ns> NEXT FRAME...         the quantum's frames (the bytes travel on the pty)
-  or, for a range of quanta the world granted (wire/hosts/sonar.py `run_sonar`):
+Sonar frames channel (sonar-board -> controller), for the range of quanta the world granted
+(wire/hosts/sonar.py `run_sonar`; the bytes themselves travel on the pty):
   SPAN  b"G" <q to_ns> NEXT QFRAME...         every frame of the quanta ending at or before to_ns
                                               not sent yet, each tagged with its quantum's end
 Bus channel (controller <-> a board), packets of 12-byte cycle records <B kind><B value><H addr><q t_ns>:
@@ -29,7 +28,7 @@ from __future__ import annotations
 import json
 import struct
 
-TICK, DONE, STOP, PING, ECHO = b"T", b"D", b"X", b"P", b"E"
+TICK, DONE, STOP, ECHO = b"T", b"D", b"X", b"E"
 _TICK = struct.Struct("<qq")
 
 CYCLE = struct.Struct("<BBHq")
@@ -41,7 +40,6 @@ LDR = struct.Struct("<dd")
 MOTORS = struct.Struct("<BBBB")     # left duty, left SIGN, right duty, right SIGN
 NEXT = struct.Struct("<q")          # a host's next event time (ns), -1 for none
 LDR_QUERY = b"L"                    # light-board -> world: LDR volts (answered with LDR)
-FRAMES = b"F"                       # sonar-board -> controller: a quantum's frames
 SPAN = b"G"                         # sonar-board -> controller: the frames of quanta up to a time
 PINGQ = b"Q"                        # sonar-board -> world: a PING naming its quantum's end
 QFRAME = struct.Struct("<qqIB")     # a FRAME tagged with its quantum's end: t1, t_start, bit, byte
@@ -112,17 +110,6 @@ def loco_done(motors: bytes, status: bytes) -> bytes:
 def parse_loco_done(msg: bytes) -> tuple[bytes, dict | None]:
     """(MOTORS payload, the controller's status) from the locomotion board's DONE."""
     return msg[1:1 + MOTORS.size], unpack_json(msg[1 + MOTORS.size:])
-
-
-def sonar_frames(t1: int, done: bytes) -> bytes:
-    """The sonar board's quantum for the controller: its DONE payload (NEXT + FRAMEs), tagged t1."""
-    return FRAMES + _T.pack(t1) + done
-
-
-def parse_sonar_frames(msg: bytes) -> tuple[int, int | None, list[tuple[int, int, int]]]:
-    """(t1, the board's next event or None, frames) of a FRAMES message."""
-    t1, nxt = _T.unpack_from(msg, 1)[0], NEXT.unpack_from(msg, 1 + _T.size)[0]
-    return t1, (None if nxt < 0 else nxt), unpack_frames(msg[1 + _T.size + NEXT.size:])
 
 
 def split_sonar_done(payload: bytes) -> tuple[int | None, list[tuple[int, int, int]]]:

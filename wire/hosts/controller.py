@@ -2,8 +2,8 @@
 
 The controller is not ticked by the world. `run_controller` runs its quanta on its own, as far
 ahead as its inputs allow (conservative lookahead): a quantum needs only the sonar frames of the
-quantum before, which the sonar board sends it directly and only in quanta where the board had an
-event due (the board's next event time, carried on each FRAMES message, says which); a bus read
+quantum before, which the sonar board sends it directly in SPANs covering the quanta the world
+granted it (the board's next event time, carried on each SPAN, says where none can come); a bus read
 waits for the board's byte, and a light-board write for the world's LDR volts. Its status rides on
 its end-of-quantum record to the locomotion board and from there to the world.
 
@@ -405,7 +405,7 @@ class SonarFrames:
         SPAN up to T proves the world keeps the quantum ending T - LOOKAHEAD quanta (it grants
         the board at most that far ahead of one it keeps): those records are committed."""
         while t1 > self.known_to and self.next is not None and self.next < t1:
-            progress.waiting("sonar FRAMES")
+            progress.waiting("sonar SPAN")
             msg = self.ch.recv()
             if msg[:1] != m.SPAN:
                 raise ChannelClosed(f"sonar frames: unexpected message {msg[:1]!r}")
@@ -455,7 +455,7 @@ LINE_WAIT_S = 5.0     # wall time to wait for bytes the board has already writte
 
 
 def read_exactly(fd: int, n: int, wait_s: float = LINE_WAIT_S) -> bytes:
-    """The n bytes the board wrote to the line before its FRAMES message. They are there at once
+    """The n bytes the board wrote to the line before its SPAN. They are there at once
     (a pty passes them within microseconds); bytes still missing after `wait_s` were read by
     another process holding the line open, and the quantum goes on with fewer (reported as
     `line-bytes-lost`). The wait only ends a broken case: it never changes a normal run."""

@@ -257,3 +257,28 @@ def test_closure_first_or_three_waits_for_the_lap(monkeypatch, closure, at):
     types = m["types"][1:] + m["types"][:1]                # node 0 is the lap's last landmark
     assert types == [t for t, _ in LAP]
     assert m["policy"][0]["name"] == "closure" and m["policy"][0]["node"] == 8  # the early match
+
+
+# ---------------------------------------------------------------- concave_exit, in the same room
+def concave_exit_run(extra: dict) -> dict:
+    """How the robot leaves the concave corner at the box's lower face (heading +x along it)."""
+    from wire.inproc import run_inprocess
+    s = run_inprocess("edge", DEEP_ROOM, seed=1, until_s=40, extra=extra)
+    ev, tr = s["events"], s["trajectory"]
+    along = [r for r in tr if r[0] > 16 and r[1] < 1.0 and r[4] == "follow_left_wall"]
+    return {"landmarks": [e["type"] for e in ev if e["kind"] == "landmark"],
+            "heading": [r[3] for r in along],
+            "policy": [(e, min(tr, key=lambda r: abs(r[0] - e["t"]))) for e in ev
+                       if e["kind"] == "policy" and e["name"] == "concave_exit"]}
+
+
+def test_concave_exit_parallel_measures_the_turns_overshoot_and_takes_it_out():
+    printed = concave_exit_run({})
+    assert printed["landmarks"] == ["concave"] and printed["policy"] == []
+    assert all(h < -4 for h in printed["heading"])                 # recorded -4.7 deg: away
+    r = concave_exit_run({"concave_exit": "parallel"})
+    assert r["landmarks"] == ["concave"]
+    (event, row), = r["policy"]
+    assert event["heading_off_deg"] > 0                            # away from the wall, as it was
+    assert abs(event["heading_off_deg"] - (0 - row[3])) < 3.0      # measured 7.0, true 4.7 deg
+    assert r["heading"] and all(abs(h) < 4 for h in r["heading"])  # recorded 3.8 deg

@@ -215,6 +215,7 @@ def _is_file(path: str) -> bool:
 # Outside these a policy would crash the controller after the start (an unknown rule set) or make
 # a robot that never moves (acceleration 0), so they are refused before anything starts.
 _WORDS = {"closure": ("listing", "first", "three"),                  # mapping.py
+          "concave_exit": ("listing", "parallel"),            # detect_concave_corner.py
           "concave_front": ("listing", "mirrored"),         # detect_concave_corner.py
           "convex_pivot": ("listing", "parallel"),              # convex_parallel.py
           "convex_turn": ("text", "listing"),                 # detect_convex_corner_or_door.py

@@ -7,8 +7,10 @@ face between landmarks is at least that and every passage at least that wide; th
 thesis's test room (3.5 x 2.5 m, 6.1) up to twice it (7 x 5 m). Optionally a 0.8 m door (the
 listing's 32 in door allowance) in a wall face, opening into a 0.6 m deep closet (so the sonar
 sees a far wall through the gap, as through the door of Fig. 80), and boxes standing against
-walls (a back face on the wall, 0.9-1.2 m along it, 0.45-0.6 m deep, 1.2 m clear in front).
-Walls and boxes name no material: rough, the thesis's (world/room.py).
+walls (a back face on the wall, 0.9-1.2 m along it, 0.45-0.6 m deep, 1.2 m clear in front; the
+"landmark-boxes" family, `generate(seed, family=...)`, makes every box face and the wall beside
+it at least CELL_MIN_M instead: FAMILIES). Walls and boxes name no material: rough, the thesis's
+(world/room.py).
 
 `Spec.cycle(direction)` is the room's true landmark cycle as the listing's Mapping should record
 it walking round with the wall on its left ("cw", clockwise) or right ("ccw"): every corner of the

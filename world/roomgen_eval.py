@@ -1,6 +1,7 @@
 """Mapping from anywhere, measured: the share of map runs whose map closes with the true cycle.
 
-`python -m world.roomgen_eval --rooms 100-111 --starts 3 [--jobs 2] [--set right_wall_last_rule=listing]`
+`python -m world.roomgen_eval --rooms 100-111 --starts 3 [--jobs 2] [--set right_wall_last_rule=listing]
+[--family landmark-boxes]`
 generates each room (world.roomgen), draws random start poses on its free floor (any heading, so
 either wall side may lock), runs MISSION=map in one process (wire.inproc) and compares the map
 with the room's true landmark cycle for the side the robot locked onto: the types exactly, each

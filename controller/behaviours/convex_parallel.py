@@ -23,7 +23,16 @@ been reset there as printed, so the manoeuvre's travel counts in the leg, as the
      and spin back by APPROACH_DEG; within the band, spin by the error alone. Spins are closed
      on the wheels' odometry (heading change = (right - left) / 9.87 in, Goto_Target's geometry).
 It gives up (edge following resumes at once) when the side loses the wall (> 20 in: a short face,
-the next convex corner) or Detect_Concave_Corner begins a turn (a wall ahead). A {"kind":
+the next convex corner) or Detect_Concave_Corner begins a turn (a wall ahead; run after a concave
+turn, by that task itself, a front sensor under 14 in).
+
+The same manoeuvre after a concave corner is policy params["concave_exit"] = "parallel"
+(detect_concave_corner.py): the printed turn ends on the first packet with diagonal - side >= 1
+and both fronts over 18 in; a packet comes every ~0.43 s and the spin runs at ~23 deg/s, so the
+turn ends 0-10 deg past parallel, heading away from the wall, where the printed rules drive
+straight (side 12-16 in with the diagonal under 18: "towards" and "away" cancel). Traced on room
+201 start 1 (right lock): after a concave corner the robot left 13.5 deg away, drifted to 26 in
+and recorded a convex corner in mid-wall. A {"kind":
 "policy"} event reports the heading error, the side distance and what was done.
 
 The leg's count: the diagonal leg is counted whole by the left wheel where the wall-parallel
@@ -48,13 +57,16 @@ APPROACH_DEG = 30.0
 HALF_TRACK_IN = 31.0 / (2 * math.pi)     # Goto_Target: a 360 deg spin is 31.0 in of wheel travel
 SPIN_LIMIT_PASSES = 600
 EDGE_LOST_IN = 20
+FRONT_IN = 14
 
 
 def _set(bb, ls: int, ld: int, rs: int, rd: int) -> None:
-    bb.convex_left_motor_speed = ls
-    bb.convex_left_motor_direction = ld
-    bb.convex_right_motor_speed = rs
-    bb.convex_right_motor_direction = rd
+    """The motor outputs of the behaviour running the manoeuvre (bb.align_group)."""
+    g = getattr(bb, "align_group", "convex")
+    setattr(bb, f"{g}_left_motor_speed", ls)
+    setattr(bb, f"{g}_left_motor_direction", ld)
+    setattr(bb, f"{g}_right_motor_speed", rs)
+    setattr(bb, f"{g}_right_motor_direction", rd)
 
 
 class _Abort(Exception):
@@ -65,6 +77,8 @@ def _pass(bb, side: int, turns: int) -> None:
     OSTimeDlyHMSM(0, 0, 0, 10)
     if bb.concave_turns != turns:
         raise _Abort("concave")
+    if bb.align_group == "concave" and (bb.distance[8] < FRONT_IN or bb.distance[0] < FRONT_IN):
+        raise _Abort("wall ahead")          # run by Detect_Concave_Corner itself: its own test
 
 
 def _fit(xs: list[float], ys: list[float]) -> tuple[float, float]:
@@ -118,8 +132,10 @@ def _straight(bb, inches: float, turns: int, side: int) -> None:
         _pass(bb, side, turns)
 
 
-def align(bb, side: int, left_edge: bool) -> None:
-    """The policy's manoeuvre (module docstring), run after the listing's _until_edge."""
+def align(bb, side: int, left_edge: bool, group: str = "convex", name: str = "convex_pivot") -> None:
+    """The policy's manoeuvre (module docstring), run after the listing's _until_edge, or after
+    the concave turn (group "concave", policy concave_exit)."""
+    bb.align_group = group
     turns = bb.concave_turns
     try:
         error, now = _measure(bb, side, turns)
@@ -129,12 +145,12 @@ def align(bb, side: int, left_edge: bool) -> None:
         else:
             approach = math.copysign(APPROACH_DEG, off)             # towards when too far
             leg = abs(off) / math.sin(math.radians(APPROACH_DEG))
-        bb.emit("policy", name="convex_pivot", value="parallel", heading_off_deg=round(error, 1),
+        bb.emit("policy", name=name, value="parallel", heading_off_deg=round(error, 1),
                 side_in=round(now, 1), approach_deg=approach, leg_in=round(leg, 1))
         _spin(bb, error + approach, left_edge, turns, side)
         if leg:
             _straight(bb, leg, turns, side)
             _spin(bb, -approach, left_edge, turns, side)
     except _Abort as why:
-        bb.emit("policy", name="convex_pivot", value="parallel", gave_up=str(why))
+        bb.emit("policy", name=name, value="parallel", gave_up=str(why))
     _set(bb, 3, forward, 3, forward)

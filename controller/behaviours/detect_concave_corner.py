@@ -18,9 +18,16 @@ drives into it (a `stuck` event in follow_right_wall, measured on the generated 
 Why not the default: 4.4.2 says "monitoring one of the forward looking sonar sensors" and, for a
 right hand edge, "The only difference is the sonar sensors employed", which does not say
 whether the forward one changes; the printed code does not change it.
+
+Policy params["concave_exit"] (issue 13; default "listing"): "parallel" runs, after the turn and
+the counter reset, the manoeuvre of convex_pivot="parallel" (controller/behaviours/
+convex_parallel.py: measure the heading error from the side sonar against the odometer, turn
+parallel, come to 13 in), with this behaviour's motor outputs. Evidence and why not the
+default: there (4.4.2 ends the turn on the sonar test alone).
 """
 from __future__ import annotations
 
+from controller.behaviours import convex_parallel
 from controller.kernel import OSTimeDlyHMSM
 from controller.motion import Clear_Motor_Flag_Registers, Reset_Motor_Counters
 from controller.ports import forward, reverse
@@ -51,6 +58,8 @@ def _turn(bb, left_dir: int, right_dir: int, diagonal: int, side: int) -> None:
 
     Clear_Motor_Flag_Registers()
     Reset_Motor_Counters()
+    if bb.params.get("concave_exit", "listing") == "parallel":
+        convex_parallel.align(bb, side, left_edge=(side == 6), group="concave", name="concave_exit")
 
 
 def _right_front(bb) -> int:

@@ -22,7 +22,12 @@ watches the forward sensor away from the wall (distance[8]); "mirrored" watches 
 convex_pivot (controller/behaviours/convex_parallel.py): after the convex pivot the listing goes
 on along the new face at whatever heading and distance the blind 90 deg left it;
 "parallel" measures the heading error from the side sonar against the odometer and ends the
-manoeuvre parallel, 19 in off (tests/deep_box_room.toml: room 108's 1.1 m deep box).
+manoeuvre parallel, 19 in off (tests/deep_box_room.toml: room 108's 1.1 m deep box);
+concave_exit (detect_concave_corner.py) runs that manoeuvre after a concave turn.
+
+closure (controller/behaviours/mapping.py): the printed map closes on any two stored landmarks
+matching the last two; "first" only on nodes 1-2, "three" on three (a lap with two similar places,
+fed to Mapping itself).
 """
 from __future__ import annotations
 

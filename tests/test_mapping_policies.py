@@ -22,7 +22,12 @@ watches the forward sensor away from the wall (distance[8]); "mirrored" watches 
 convex_pivot (controller/behaviours/convex_parallel.py): after the convex pivot the listing goes
 on along the new face at whatever heading and distance the blind 90 deg left it;
 "parallel" measures the heading error from the side sonar against the odometer and ends the
-manoeuvre parallel, 19 in off (tests/deep_box_room.toml: room 108's 1.1 m deep box).
+manoeuvre parallel, 19 in off (tests/deep_box_room.toml: room 108's 1.1 m deep box);
+concave_exit (detect_concave_corner.py) runs that manoeuvre after a concave turn.
+
+closure (controller/behaviours/mapping.py): the printed map closes on any two stored landmarks
+matching the last two; "first" only on nodes 1-2, "three" on three (a lap with two similar places,
+fed to Mapping itself).
 """
 from __future__ import annotations
 
@@ -257,3 +262,28 @@ def test_closure_first_or_three_waits_for_the_lap(monkeypatch, closure, at):
     types = m["types"][1:] + m["types"][:1]                # node 0 is the lap's last landmark
     assert types == [t for t, _ in LAP]
     assert m["policy"][0]["name"] == "closure" and m["policy"][0]["node"] == 8  # the early match
+
+
+# ---------------------------------------------------------------- concave_exit, in the same room
+def concave_exit_run(extra: dict) -> dict:
+    """How the robot leaves the concave corner at the box's lower face (heading +x along it)."""
+    from wire.inproc import run_inprocess
+    s = run_inprocess("edge", DEEP_ROOM, seed=1, until_s=40, extra=extra)
+    ev, tr = s["events"], s["trajectory"]
+    along = [r for r in tr if r[0] > 16 and r[1] < 1.0 and r[4] == "follow_left_wall"]
+    return {"landmarks": [e["type"] for e in ev if e["kind"] == "landmark"],
+            "heading": [r[3] for r in along],
+            "policy": [(e, min(tr, key=lambda r: abs(r[0] - e["t"]))) for e in ev
+                       if e["kind"] == "policy" and e["name"] == "concave_exit"]}
+
+
+def test_concave_exit_parallel_measures_the_turns_overshoot_and_takes_it_out():
+    printed = concave_exit_run({})
+    assert printed["landmarks"] == ["concave"] and printed["policy"] == []
+    assert all(h < -4 for h in printed["heading"])                 # recorded -4.7 deg: away
+    r = concave_exit_run({"concave_exit": "parallel"})
+    assert r["landmarks"] == ["concave"]
+    (event, row), = r["policy"]
+    assert event["heading_off_deg"] > 0                            # away from the wall, as it was
+    assert abs(event["heading_off_deg"] - (0 - row[3])) < 3.0      # measured 7.0, true 4.7 deg
+    assert r["heading"] and all(abs(h) < 4 for h in r["heading"])  # recorded 3.8 deg

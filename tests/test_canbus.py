@@ -13,7 +13,8 @@ from pathlib import Path
 import can
 import pytest
 
-from wire.canbus import MAX_CLIENTS, STUCK_PUBLISHES, MonitorRefused, MonitorServer, RobotBusMonitor, RunEnded
+from wire.busmonitor import MAX_CLIENTS, STUCK_PUBLISHES, MonitorServer
+from wire.canbus import MonitorRefused, RobotBusMonitor, RunEnded
 
 ROOT = Path(__file__).resolve().parents[1]
 CYCLES = [(1_000_000 + i * 1000, 0x300 + i % 4, i & 0xFF, i % 2 == 1) for i in range(100)]

@@ -1,11 +1,13 @@
 """The runtime's own parts: virtual time, channels, frames, configuration, traces, bus decode."""
 import os
+import sys
 
 import can
 import pytest
 
 from wire import messages as m
-from wire.canbus import MonitorServer, RobotBusMonitor
+from wire.busmonitor import MonitorServer
+from wire.canbus import RobotBusMonitor
 from wire.channel import Channel, ChannelClosed
 from wire.config import ConfigError, from_variables
 from wire.hosts import BusMaster
@@ -123,7 +125,8 @@ def test_fast_asc_lines_match_python_cans_own(tmp_path):
               (99_000_002_000, 0x300, 0xFD, False), (99_000_002_500, 0x30A, 0x05, True),
               (0, 0x2F8, 0x00, False), (123_456_789_999, 0x30A, 0x05, False),
               (1_234_000_000_000, 0x300, 0xFD, False)]
-    fast, slow = tmp_path / "fast.asc", tmp_path / "slow.asc"
+    from wire.ascfile import AscFile
+    fast, slow, own = tmp_path / "fast.asc", tmp_path / "slow.asc", tmp_path / "own.asc"
     w = VirtualTimeASCWriter(str(fast))
     w.log_cycles(cycles)
     w.stop()
@@ -131,7 +134,29 @@ def test_fast_asc_lines_match_python_cans_own(tmp_path):
     for c in cycles:
         w.on_message_received(cycle_message(*c))
     w.stop()
-    assert fast.read_text() == slow.read_text()
+    w = AscFile(own)                       # a run's bus.asc, written without python-can
+    w.log_cycles(cycles[:3])
+    w.log_cycles(cycles[3:])
+    w.stop()
+    w.stop()                               # twice: nothing more (BusTrace.close may follow an error)
+    assert fast.read_bytes() == slow.read_bytes() == own.read_bytes()
+    assert own.read_text().startswith("date Sat Jan 01 00:00:00.000 2000\n")
+
+
+def test_the_controller_starts_without_python_can_for_the_default_bus_trace(tmp_path):
+    """bus.asc (AscFile) and the live monitor's server need no python-can: its import cost the
+    controller's start ~0.1 CPU s. Another BUSLOG format still takes python-can's writer."""
+    import subprocess
+    code = ("import sys; from pathlib import Path; from wire.trace import BusTrace; "
+            "from wire.busmonitor import MonitorServer; import wire.hosts.controller; "
+            f"t = BusTrace(Path({str(tmp_path / 'bus.asc')!r})); t.close(); "
+            f"m = MonitorServer({str(tmp_path / 'bus.sock')!r}); m.close(); "
+            "print('can' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    code = f"import sys; from pathlib import Path; from wire.trace import BusTrace; BusTrace(Path({str(tmp_path / 'bus.blf')!r})).close(); print('can' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "True"
 
 
 def test_a_write_burst_gives_the_bus_what_the_writes_one_by_one_give(tmp_path):

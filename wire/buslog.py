@@ -31,7 +31,8 @@ import can
 from can.io.asc import ASCWriter
 from can.io.blf import BLFWriter
 
-EPOCH_TEXT = "Sat Jan 01 00:00:00.000 2000"   # fixed header date: traces must not carry wall time
+from wire.ascfile import EPOCH_TEXT, TIME_EVENT, AscLines
+
 CSV_WARNING = ("BUSLOG=csv: python-can's CSV format has no direction or channel column: every "
                "cycle reads back as a read (is_rx=True), channel None; BUSLOG=asc or blf keep both")
 
@@ -41,33 +42,18 @@ def cycle_message(t_ns: int, address: int, value: int, is_read: bool) -> can.Mes
                        data=bytes((value,)), is_rx=is_read, channel=0)
 
 
-class VirtualTimeASCWriter(ASCWriter):
-    """python-can's ASC writer with a fixed header date and absolute virtual timestamps.
-
-    `log_cycles` writes the same line python-can's `on_message_received` would for a one-byte
-    standard frame on channel 0 (a test holds the two side by side), without building a
-    `can.Message` per cycle: the bus runs thousands of cycles per virtual second.
-    """
+class VirtualTimeASCWriter(AscLines, ASCWriter):
+    """python-can's ASC writer with a fixed header date and absolute virtual timestamps; its
+    cycle lines are `AscLines`' (wire/ascfile.py, whose `AscFile` writes the same file without
+    python-can for a run's bus.asc)."""
 
     def _format_header_datetime(self, dt) -> str:
         return EPOCH_TEXT
 
     def __init__(self, file, channel: int = 0, **kwargs):
         super().__init__(file, channel=channel, **kwargs)
-        self.log_event("timestamps: virtual seconds since power-on", timestamp=0.0)
-        # Everything after the timestamp depends on (address, value, direction) alone, and a run
-        # uses a few hundred of them: each is formatted once. (~2x cheaper per line.)
+        self.log_event(TIME_EVENT, timestamp=0.0)
         self._tails: dict[tuple[int, int, bool], str] = {}
-
-    def log_cycles(self, cycles) -> None:
-        tail = self._tails.get
-        self.file.write("".join(["% 9.6f%s" % (t / 1e9, tail((a, v, r)) or self._tail(a, v, r))
-                                 for t, a, v, r in cycles]))
-
-    def _tail(self, address: int, value: int, is_read: bool) -> str:
-        text = f" 1  {address:<15X} {'Rx' if is_read else 'Tx':<4} d 1 {value:02X}\n"
-        self._tails[(address, value, is_read)] = text
-        return text
 
 
 class VirtualTimeBLFWriter(BLFWriter):

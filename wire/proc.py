@@ -147,7 +147,7 @@ def build(name: str, cfg: RunConfig, cfgd: dict, out: Path, fds: dict[str, int],
     host.progress = progress
     monitor = None
     if cfg.trace:
-        from wire.canbus import MonitorServer
+        from wire.busmonitor import MonitorServer
         monitor = MonitorServer(str(out / "bus.sock"))
         host.bus_trace.listeners.append(monitor.publish)
     if cfg.console:                           # CONSOLE=1: the listing's printf, live

@@ -1,7 +1,8 @@
-"""Run traces: the ISA bus trace (python-can writers in wire/buslog.py), the sonar line log, digests.
+"""Run traces: the ISA bus trace (bus.asc by wire/ascfile.py, the other BUSLOG formats by
+python-can's writers in wire/buslog.py), the sonar line log, digests.
 
-python-can is imported only when a bus trace file or a monitor is wanted (start-up of a process
-with TRACE=0, and of the launcher, which only hashes the files).
+python-can is imported only for a bus trace in another format than ASC (the controller with the
+default trace starts without it, as does the launcher, which only hashes the files).
 """
 from __future__ import annotations
 
@@ -16,13 +17,20 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'wire.trace' has no attribute {name!r}")
 
 
+def _bus_writer(path: Path):
+    """bus.asc without python-can (wire/ascfile.py); the other formats with its writers."""
+    if path.suffix == ".asc":
+        from wire.ascfile import AscFile
+        return AscFile(path)
+    from wire.buslog import open_bus_writer
+    return open_bus_writer(path)
+
+
 class BusTrace:
     """Buffers cycles (cheap tuples on the hot path) and writes them as python-can messages."""
 
     def __init__(self, path: Path | None):
-        if path:
-            from wire.buslog import open_bus_writer
-        self.writer = open_bus_writer(path) if path else None
+        self.writer = _bus_writer(Path(path)) if path else None
         self.pending: list[tuple[int, int, int, bool]] = []
         self.listeners: list = []      # callables taking the quantum's cycle tuples (live monitors)
 
@@ -46,7 +54,7 @@ class BusTrace:
             return
         for listener in self.listeners:
             listener(cycles)
-        if hasattr(self.writer, "log_cycles"):          # VirtualTimeASCWriter: no Message per cycle
+        if hasattr(self.writer, "log_cycles"):          # AscFile: no Message per cycle
             self.writer.log_cycles(cycles)
         elif self.writer is not None:
             from wire.buslog import cycle_message

@@ -78,16 +78,6 @@ def lockstep(log, monkeypatch, serve: str = "calls", most: int = 0) -> dict:
             "reads": buses[0].sent}
 
 
-@pytest.fixture(scope="module")
-def map_stream():
-    return S.record("map", "thesis-fig81", seed=1, until_s=6)      # the wheels turn from 5.0 s
-
-
-@pytest.fixture(scope="module")
-def fuzzy_stream():
-    return S.record("fuzzy", "obstacles", seed=1, until_s=4)
-
-
 @pytest.mark.parametrize("serve", ["calls", "packet"])
 def test_recorded_map_stream_in_lockstep(map_stream, monkeypatch, serve):
     out = lockstep(map_stream, monkeypatch, serve)

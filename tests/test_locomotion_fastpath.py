@@ -29,16 +29,6 @@ def both(log, faults=(), **kw):
     return S.replay(log, fast), S.replay(log, ref)
 
 
-@pytest.fixture(scope="module")
-def map_stream():
-    return S.record("map", "thesis-fig81", seed=1, until_s=6)     # the wheels turn from 5.0 s
-
-
-@pytest.fixture(scope="module")
-def fuzzy_stream():
-    return S.record("fuzzy", "obstacles", seed=1, until_s=4)
-
-
 @pytest.mark.parametrize("policy", ["tolerant", "strict"])
 def test_recorded_map_stream_gives_the_same_outputs(map_stream, policy):
     fast, ref = both(map_stream, policy=policy)

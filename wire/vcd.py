@@ -171,7 +171,7 @@ def write_vcd(path: Path, parts: list[tuple[list, list, bytes]], reference: bool
     import numpy as np
     from vcd import VCDWriter
     logs = [np.frombuffer(blob, dtype=np.int64).reshape(-1, 3) for _, _, blob in parts]
-    host = np.concatenate([np.full(len(log), h) for h, log in enumerate(logs)]).tolist()
+    host = np.concatenate([np.full(len(log), h) for h, log in enumerate(logs)])
     rows = np.concatenate(logs)
     order = np.argsort(rows[:, 0], kind="stable")            # equal times keep host and log order
     nets = [[_wires(name, width) for name, width in zip(names, widths)] for names, widths, _ in parts]
@@ -191,7 +191,7 @@ def write_vcd(path: Path, parts: list[tuple[list, list, bytes]], reference: bool
         wires = [[[w.register_var(scope, var, "wire", size=1, init=_bit(level[h][i], b))
                    for b, (scope, var) in enumerate(n)] for i, n in enumerate(hn)]
                  for h, hn in enumerate(nets)]
-        fast = None if reference else _changes(rows, np.asarray(host), later, wires, level)
+        fast = None if reference else _changes(rows, host, later, wires, level)
         if fast is None:
             _changes_pyvcd(w, wires, level, rows, host, later)
             w.close(end)
@@ -251,11 +251,11 @@ def _changes(rows, host, later, wires, level) -> tuple[str, int] | None:
     moved = np.where(prev == unknown, mask, (prev ^ new) & mask)
     idents = [v.ident for hn in wires for bits in hn for v in bits]
     table = np.array([s for ident in idents for s in ("0" + ident, "1" + ident)], dtype=object)
-    chunks, last = [], 0
+    chunks, last, top = [], 0, int(width.max()) if len(width) else 1
     for c in range(0, len(moved), CHANGES_AT_ONCE):   # small arrays: fresh pages cost here
         part = slice(c, c + CHANGES_AT_ONCE)
-        text, last = _change_lines(t[part], g[part], new[part], moved[part], int(width.max()),
-                                   wire_base, table, last)
+        text, last = _change_lines(t[part], g[part], new[part], moved[part], top, wire_base,
+                                   table, last)
         chunks.append(text)
     return "".join(chunks), last
 

@@ -156,7 +156,7 @@ class LocomotionHost(BoardHost):
         self._encoders_to(t1)
         self.sched.run_until(t1)
 
-    def serve_packet(self, bus: Channel, pkt: bytes) -> bytes | None:
+    def serve_packet(self, bus: Channel | None, pkt: bytes) -> bytes | None:
         """`serve_bus_packet(self, bus, pkt)` in one call: the same cycles at the same times, the
         Scheduler run only when its next event is due by a cycle's time (else `now` is set to the
         cycle's time, as `run_until` would leave it); returns the bytes after END, or None."""
@@ -204,7 +204,7 @@ class LocomotionHost(BoardHost):
     def _serve_compiled(self, bus: Channel, pkt: bytes) -> bytes | None:
         size = m.CYCLE.size
         whole = len(pkt) // size
-        end = self.c.serve(pkt, whole, bus.send)
+        end = self.c.serve(pkt, whole, bus.send if bus is not None else None)
         if end is not None:
             return pkt[end * size:]
         if whole * size != len(pkt):
@@ -225,29 +225,9 @@ class LocomotionHost(BoardHost):
 
     def cycle_write_burst(self, cycles: list[tuple[int, int, int]]) -> None:
         """`cycle_write` for each (address, value, t), in one call (the bus master's burst, when
-        the board is in the same process: wire/inproc.py): `serve_packet`'s write path."""
-        if self.c is not None:
-            self.c.serve(m.pack_writes(cycles), len(cycles), None)   # writes only: nothing to send
-            return
-        sched, board = self.sched, self.board
-        heap, io_write, writers = sched.heap, board.io_write, board.decoded_writers()
-        decoded = 0
-        for address, value, t in cycles:
-            if t >= self._mark_t:
-                self._encoders_to(t)
-                sched.run_until(t)
-            elif heap and heap[0][0] <= t:
-                sched.run_until(t)
-            elif t > sched.now:
-                sched.now = t
-            write = writers.get(address)
-            if write is None:
-                io_write(address, value)         # not decoded: reported (and counted)
-            else:
-                decoded += 1
-                write(value & 0xFF)
-        self.writes += len(cycles)
-        board.count_io_writes(decoded)
+        the board is in the same process: wire/inproc.py): `serve_packet` on their write records
+        (no read among them, so no bus to answer on)."""
+        self.serve_packet(None, m.pack_writes(cycles))
 
 
 def run_locomotion(host: LocomotionHost, tick: Channel, bus: Channel, progress=NoProgress()) -> None:

@@ -89,6 +89,16 @@ def record(mission: str = "map", room: str = "thesis-fig81", seed: int = 1,
     return log
 
 
+def wheel_counts(rng, counts: list[int], spread: int, n: int = 6) -> tuple[bytes, list[int]]:
+    """A TICK's payload for generated streams: n counts, each wheel moved by up to ±spread from
+    the last (the world's counts at t0, t0 + 1 ms, ...); and the counts reached."""
+    payload = b""
+    for _ in range(n):
+        counts = [c + rng.randint(-spread, spread) for c in counts]
+        payload += COUNTS.pack(*counts)
+    return payload, counts
+
+
 class Rig:
     """LocomotionHost's part of a quantum on a bare LocomotionBoard built with any options
     (policy, fast_path, on_pin): the same calls, in the same order, at the same times."""

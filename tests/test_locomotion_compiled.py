@@ -184,10 +184,7 @@ def program_stream(seed: int, quanta: int = 500) -> list[tuple]:
     makers = [program, running, running, ports, ports, listing_read, listing_write, noise]
     for q in range(quanta):
         t0 = q * 5_000_000
-        payload = b""
-        for _ in range(6):
-            counts = [c + rng.randint(-60, 60) for c in counts]
-            payload += S.COUNTS.pack(*counts)
+        payload, counts = S.wheel_counts(rng, counts, 60)
         log.append(("b", t0, payload))
         t = t0 + rng.randint(0, 400_000)
         actions = [lambda rng: align] if q == 0 else []
@@ -339,10 +336,7 @@ def profiles_stream(seed: int, quanta: int = 300) -> list[tuple]:
     rng, counts, log = random.Random(seed), [0, 0], []
     for q in range(quanta):
         t0 = q * 5_000_000
-        payload = b""
-        for _ in range(6):
-            counts = [c + rng.randint(-2, 2) for c in counts]
-            payload += S.COUNTS.pack(*counts)
+        payload, counts = S.wheel_counts(rng, counts, 2)
         log.append(("b", t0, payload))
         t = t0 + rng.randint(0, 100_000)
         if q % 3 == 0:
@@ -462,10 +456,8 @@ def uneven_quanta_stream(seed: int, quanta: int = 300) -> list[tuple]:
     makers = [program, running, ports, listing_read, listing_write]
     for q in range(quanta):
         length = rng.choice([1, 2, 5, 5, 12, 40]) * 1_000_000
-        payload = b""
-        for _ in range(rng.choice([1, 2, length // 1_000_000 + 1, length // 1_000_000 + 1, 45])):
-            counts = [c + rng.randint(-50, 50) for c in counts]
-            payload += S.COUNTS.pack(*counts)
+        n = rng.choice([1, 2, length // 1_000_000 + 1, length // 1_000_000 + 1, 45])
+        payload, counts = S.wheel_counts(rng, counts, 50, n)
         log.append(("b", t0, payload))
         t = t0 + rng.randint(0, length // 4)
         for _ in range(rng.choice([0, 1, 2])):

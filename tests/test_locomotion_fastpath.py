@@ -73,10 +73,7 @@ def generated_stream(seed: int, quanta: int = 400) -> list[tuple]:
     log, t, counts = [], 0, [0, 0]
     for q in range(quanta):
         t0 = q * 5_000_000
-        payload = b""
-        for _ in range(6):
-            counts = [c + rng.randint(-40, 40) for c in counts]
-            payload += S.COUNTS.pack(*counts)
+        payload, counts = S.wheel_counts(rng, counts, 40)
         log.append(("b", t0, payload))
         t = t0 + rng.randint(0, 200_000)
         for _ in range(rng.randint(0, 6)):
